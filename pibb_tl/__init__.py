@@ -1,0 +1,1 @@
+"""pibb-tl: temporal-logic guided motion primitives (filled in as modules land)."""
