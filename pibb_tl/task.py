@@ -1,0 +1,498 @@
+"""Tasks: the geometry, the wTLTL formula, the DMP and the cost, loaded from TOML.
+
+A task is everything PI^BB-TL needs to turn a formula into a motion: where the
+motion starts and ends, the regions and obstacles its formula names, the DMP
+that generates the trajectory, the smoothing of the robustness and the cost
+(SPEC sections 5, 7, 8 and 9). Tasks are written as TOML files; the built-in
+ones live in ``pibb_tl/tasks/*.toml`` and load by name::
+
+    task = pibb_tl.load_task("case1")            # built-in
+    task = pibb_tl.load_task("my_task.toml")     # a file of your own
+
+Every problem in a task file is reported as a :class:`TaskFileError` that names
+the file and the key (``case9.toml: key 'regions.A.radius': must be a positive
+number, got -1``), never as a traceback from inside the loader.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pibb_tl.dmp import DMP
+from pibb_tl.logic import DEFAULT_K1, DEFAULT_K2, Formula, FormulaSyntaxError, parse
+from pibb_tl.regions import Region, region_from_dict
+
+__all__ = [
+    "Task",
+    "TaskFileError",
+    "builtin_tasks",
+    "load_task",
+    "COST_MODES",
+    "ROBOTS",
+]
+
+COST_MODES = ("satisfy", "margin")
+ROBOTS = ("point", "ur5e")
+
+#: Default margin of the ``margin`` cost mode, in the task's units (metres).
+DEFAULT_MARGIN = 0.1
+
+# Keys of a task file and of its tables. Anything else is a typo or a key from
+# a newer version; both deserve an error rather than being silently ignored.
+_TOP_KEYS = {
+    "name", "description", "dimension", "start", "goal", "duration", "dt",
+    "formula", "robot", "plane_height", "regions", "obstacles",
+    "human_workspace", "dmp", "smoothing", "cost", "pibb",
+}
+_REQUIRED_KEYS = ("name", "dimension", "start", "goal", "duration", "dt", "formula")
+_DMP_KEYS = {"basis", "alpha_z", "beta_z", "scaling", "amplitude"}
+_SMOOTHING_KEYS = {"k1", "k2"}
+_COST_KEYS = {"mode", "margin"}
+#: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
+PIBB_KEYS = {
+    "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
+    "max_updates", "max_rollouts", "converge_updates", "seed", "restarts",
+}
+
+_ERR_UNKNOWN_KEY = "unknown key (allowed: {allowed})"
+_ERR_MISSING_KEY = "missing required key"
+_ERR_NOT_TABLE = "must be a table, got {got}"
+_ERR_VECTOR = "must be a list of {n} numbers, got {got}"
+_ERR_POSITIVE = "must be a positive number, got {got}"
+_ERR_CHOICE = "must be one of {choices}, got {got!r}"
+_ERR_NOT_FOUND = (
+    "no task named {name!r}: not a built-in task ({builtins}) and no such file"
+)
+
+
+class TaskFileError(ValueError):
+    """A task file (or task dictionary) is malformed.
+
+    Attributes
+    ----------
+    source : str
+        The file (or ``<dict>``) the problem is in.
+    key : str or None
+        The dotted key at fault, e.g. ``"regions.A.radius"``.
+    """
+
+    def __init__(self, source: str, key: str | None, message: str) -> None:
+        self.source = source
+        self.key = key
+        self.reason = message
+        where = f"{source}: key '{key}'" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Task:
+    """A PI^BB-TL task.
+
+    Parameters
+    ----------
+    name : str
+        Identifier, used in messages and output folders.
+    dimension : int
+        2 (planar) or 3.
+    start, goal : array_like, shape (dimension,)
+        DMP start point and goal, in metres.
+    duration, dt : float
+        Movement duration and sample period, in seconds; the trajectory has
+        ``round(duration / dt) + 1`` samples.
+    formula_text : str
+        The wTLTL formula (see ``docs/grammar.md``).
+    regions : Mapping[str, Region]
+        Every name the formula may use, obstacles included.
+    obstacles : tuple of str
+        The names in ``regions`` that are physical obstacles (collision bodies
+        in MuJoCo).
+    human_workspace : Region or None
+        Shaded area of the reagent task (drawn only, never a predicate).
+    robot : {"point", "ur5e"}
+        Which environment executes the task by default.
+    plane_height : float
+        Height (m, world z) of the end-effector plane of a planar UR5e task.
+    n_basis, alpha_z, beta_z, scaling, amplitude
+        DMP settings (SPEC section 1).
+    k1, k2 : float
+        Smoothing sharpness of the soft min and soft max (SPEC section 4).
+    cost_mode : {"satisfy", "margin"}
+        ``J = max(0, -rho~)`` (the paper) or ``J = max(0, margin - rho~)``.
+    margin : float
+        Margin of the ``margin`` mode, in metres.
+    pibb : Mapping[str, Any]
+        ``[pibb]`` settings of the task file (see :data:`PIBB_KEYS`).
+    description, source : str
+        Free text, and the file the task was loaded from.
+    """
+
+    name: str
+    dimension: int
+    start: np.ndarray
+    goal: np.ndarray
+    duration: float
+    dt: float
+    formula_text: str
+    regions: Mapping[str, Region]
+    obstacles: tuple[str, ...] = ()
+    human_workspace: Region | None = None
+    robot: str = "point"
+    plane_height: float = 0.0
+    n_basis: int = 10
+    alpha_z: float = 25.0
+    beta_z: float | None = None
+    scaling: str = "g-y0"
+    amplitude: tuple[float, ...] | None = None
+    k1: float = DEFAULT_K1
+    k2: float = DEFAULT_K2
+    cost_mode: str = "satisfy"
+    margin: float = DEFAULT_MARGIN
+    pibb: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    description: str = ""
+    source: str = "<dict>"
+
+    def __post_init__(self) -> None:
+        # Validation lives in from_dict (which knows the keys to blame); this
+        # only normalises what the dataclass stores.
+        object.__setattr__(self, "start", np.asarray(self.start, dtype=float))
+        object.__setattr__(self, "goal", np.asarray(self.goal, dtype=float))
+        object.__setattr__(self, "regions", dict(self.regions))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+
+    # -- derived objects -------------------------------------------------
+    @cached_property
+    def formula(self) -> Formula:
+        """The parsed formula, its names checked against the task's regions."""
+        return parse(self.formula_text, names=self.regions, context=f"task {self.name}")
+
+    @cached_property
+    def dmp(self) -> DMP:
+        """The task's DMP (its response matrix is computed once, here)."""
+        return DMP(
+            self.start,
+            self.goal,
+            duration=self.duration,
+            dt=self.dt,
+            n_basis=self.n_basis,
+            alpha_z=self.alpha_z,
+            beta_z=self.beta_z,
+            scaling=self.scaling,
+            amplitude=self.amplitude,
+        )
+
+    @property
+    def n_params(self) -> int:
+        """Length of the DMP parameter vector ``theta``."""
+        return self.dimension * self.n_basis
+
+    @property
+    def n_steps(self) -> int:
+        """Samples per trajectory, ``round(duration / dt) + 1``."""
+        return int(round(self.duration / self.dt)) + 1
+
+    def evaluator(self, smooth: bool = False) -> Callable[[np.ndarray], np.ndarray]:
+        """Compiled robustness of a batch ``(M, T, D) -> (M,)``.
+
+        Cached per smoothing flag: the formula is compiled once per task.
+        """
+        cache = self.__dict__.setdefault("_evaluators", {})
+        if smooth not in cache:
+            cache[smooth] = self.formula.compile(
+                regions=self.regions, smooth=smooth, k1=self.k1, k2=self.k2
+            )
+        return cache[smooth]
+
+    # -- robustness and cost --------------------------------------------
+    def robustness(self, Y: np.ndarray, smooth: bool = False) -> float | np.ndarray:
+        """Robustness of trajectories ``Y`` (``(T, D)`` -> float, ``(M, T, D)`` -> ``(M,)``).
+
+        Exact by default; ``smooth=True`` gives the sound under-approximation
+        ``rho~`` with the task's ``k1``, ``k2``.
+        """
+        Y = np.asarray(Y, dtype=float)
+        single = Y.ndim == 2
+        batch = Y[None] if single else Y
+        if batch.ndim != 3 or batch.shape[-1] != self.dimension:
+            raise ValueError(
+                f"task {self.name}: trajectories must have shape (T, {self.dimension}) "
+                f"or (M, T, {self.dimension}), got {Y.shape}"
+            )
+        rho = self.evaluator(smooth)(batch)
+        return float(rho[0]) if single else rho
+
+    def cost_from_smooth_robustness(self, rho_smooth: np.ndarray | float) -> np.ndarray | float:
+        """The cost of SPEC section 5 from the smoothed robustness."""
+        offset = self.margin if self.cost_mode == "margin" else 0.0
+        cost = np.maximum(0.0, offset - np.asarray(rho_smooth, dtype=float))
+        return float(cost) if cost.ndim == 0 else cost
+
+    def cost(self, Y: np.ndarray) -> float | np.ndarray:
+        """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``."""
+        return self.cost_from_smooth_robustness(self.robustness(Y, smooth=True))
+
+    def replace(self, **changes: Any) -> Task:
+        """A copy with some fields changed (re-validated through :meth:`from_dict`)."""
+        data = self.to_dict()
+        for key, value in changes.items():
+            section, _, field = key.partition(".")
+            if field:
+                data.setdefault(section, {})[field] = value
+            else:
+                data[key] = value
+        return Task.from_dict(data, source=self.source)
+
+    # -- (de)serialisation ----------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The task as a dictionary in the task-file schema."""
+        data: dict[str, Any] = {
+            "name": self.name,
+            "dimension": self.dimension,
+            "start": self.start.tolist(),
+            "goal": self.goal.tolist(),
+            "duration": self.duration,
+            "dt": self.dt,
+            "formula": self.formula_text,
+            "robot": self.robot,
+            "plane_height": self.plane_height,
+            "regions": {
+                k: r.to_dict() for k, r in self.regions.items() if k not in self.obstacles
+            },
+            "obstacles": {k: self.regions[k].to_dict() for k in self.obstacles},
+            "dmp": {
+                "basis": self.n_basis,
+                "alpha_z": self.alpha_z,
+                "scaling": self.scaling,
+            },
+            "smoothing": {"k1": self.k1, "k2": self.k2},
+            "cost": {"mode": self.cost_mode, "margin": self.margin},
+            "pibb": dict(self.pibb),
+        }
+        if self.description:
+            data["description"] = self.description
+        if self.beta_z is not None:
+            data["dmp"]["beta_z"] = self.beta_z
+        if self.amplitude is not None:
+            data["dmp"]["amplitude"] = list(self.amplitude)
+        if self.human_workspace is not None:
+            data["human_workspace"] = self.human_workspace.to_dict()
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> Task:
+        """Build and validate a task from a task-file dictionary.
+
+        Raises
+        ------
+        TaskFileError
+            For unknown keys, missing fields, wrong types or shapes, bad
+            regions, and a formula that does not parse or names an undefined
+            region.
+        """
+        return _TaskReader(data, source).read()
+
+
+class _TaskReader:
+    """Validates one task dictionary, blaming the exact key on failure."""
+
+    def __init__(self, data: Mapping[str, Any], source: str) -> None:
+        self.data = data
+        self.source = source
+
+    def fail(self, key: str | None, message: str) -> TaskFileError:
+        return TaskFileError(self.source, key, message)
+
+    def table(self, value: Any, key: str, allowed: set[str] | None) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(key, _ERR_NOT_TABLE.format(got=type(value).__name__))
+        if allowed is not None:
+            for k in value:
+                if k not in allowed:
+                    raise self.fail(
+                        f"{key}.{k}" if key else k,
+                        _ERR_UNKNOWN_KEY.format(allowed=", ".join(sorted(allowed))),
+                    )
+        return value
+
+    def number(self, value: Any, key: str, *, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(key, f"must be a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise self.fail(key, _ERR_POSITIVE.format(got=value))
+        return float(value)
+
+    def vector(self, value: Any, key: str, n: int) -> np.ndarray:
+        ok = isinstance(value, Sequence) and not isinstance(value, str) and len(value) == n
+        if ok:
+            ok = all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value
+            )
+        if not ok:
+            raise self.fail(key, _ERR_VECTOR.format(n=n, got=value))
+        return np.asarray(value, dtype=float)
+
+    def choice(self, value: Any, key: str, choices: Sequence[str]) -> str:
+        if value not in choices:
+            raise self.fail(key, _ERR_CHOICE.format(choices=", ".join(choices), got=value))
+        return value
+
+    def region(self, value: Any, key: str, dimension: int) -> Region:
+        self.table(value, key, None)
+        try:
+            region = region_from_dict(dict(value), where=key)
+        except (ValueError, TypeError) as exc:
+            raise self.fail(key, str(exc)) from None
+        if region.dimension != dimension:
+            raise self.fail(
+                f"{key}.center",
+                f"has {region.dimension} coordinates but the task has dimension {dimension}",
+            )
+        return region
+
+    def read(self) -> Task:
+        data = self.table(self.data, "", _TOP_KEYS)
+        for key in _REQUIRED_KEYS:
+            if key not in data:
+                raise self.fail(key, _ERR_MISSING_KEY)
+        name = data["name"]
+        if not isinstance(name, str) or not name.strip():
+            raise self.fail("name", f"must be a non-empty string, got {name!r}")
+        dimension = data["dimension"]
+        if dimension not in (2, 3) or isinstance(dimension, bool):
+            raise self.fail("dimension", f"must be 2 or 3, got {dimension!r}")
+        start = self.vector(data["start"], "start", dimension)
+        goal = self.vector(data["goal"], "goal", dimension)
+        duration = self.number(data["duration"], "duration", positive=True)
+        dt = self.number(data["dt"], "dt", positive=True)
+        if dt >= duration:
+            raise self.fail("dt", f"must be smaller than duration ({duration}), got {dt}")
+        if abs(duration / dt - round(duration / dt)) > 1e-6:
+            raise self.fail("dt", f"must divide duration ({duration}) evenly, got {dt}")
+
+        regions: dict[str, Region] = {}
+        obstacles: list[str] = []
+        for section in ("regions", "obstacles"):
+            table = self.table(data.get(section, {}), section, None)
+            for rname, spec in table.items():
+                key = f"{section}.{rname}"
+                if not rname.isidentifier():
+                    raise self.fail(key, "a region name must be an identifier (letters, digits, _)")
+                if rname in regions:
+                    raise self.fail(key, "is defined twice (as a region and as an obstacle)")
+                regions[rname] = self.region(spec, key, dimension)
+                if section == "obstacles":
+                    obstacles.append(rname)
+        human = data.get("human_workspace")
+        human_region = self.region(human, "human_workspace", dimension) if human is not None else None
+
+        robot = self.choice(data.get("robot", "point"), "robot", ROBOTS)
+        plane_height = self.number(data.get("plane_height", 0.0), "plane_height")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise self.fail("description", "must be a string")
+
+        dmp = self.table(data.get("dmp", {}), "dmp", _DMP_KEYS)
+        n_basis = dmp.get("basis", 10)
+        if not isinstance(n_basis, int) or isinstance(n_basis, bool) or n_basis < 2:
+            raise self.fail("dmp.basis", f"must be an integer >= 2, got {n_basis!r}")
+        alpha_z = self.number(dmp.get("alpha_z", 25.0), "dmp.alpha_z", positive=True)
+        beta_z = dmp.get("beta_z")
+        if beta_z is not None:
+            beta_z = self.number(beta_z, "dmp.beta_z", positive=True)
+        scaling = self.choice(dmp.get("scaling", "g-y0"), "dmp.scaling", ("g-y0", "amplitude", "none"))
+        amplitude = dmp.get("amplitude")
+        if amplitude is not None:
+            amplitude = tuple(self.vector(amplitude, "dmp.amplitude", dimension).tolist())
+        elif scaling == "amplitude":
+            raise self.fail("dmp.amplitude", 'is required when dmp.scaling = "amplitude"')
+
+        smoothing = self.table(data.get("smoothing", {}), "smoothing", _SMOOTHING_KEYS)
+        k1 = self.number(smoothing.get("k1", DEFAULT_K1), "smoothing.k1", positive=True)
+        k2 = self.number(smoothing.get("k2", DEFAULT_K2), "smoothing.k2", positive=True)
+
+        cost = self.table(data.get("cost", {}), "cost", _COST_KEYS)
+        cost_mode = self.choice(cost.get("mode", "satisfy"), "cost.mode", COST_MODES)
+        margin = self.number(cost.get("margin", DEFAULT_MARGIN), "cost.margin", positive=True)
+
+        pibb = dict(self.table(data.get("pibb", {}), "pibb", PIBB_KEYS))
+        for key, value in pibb.items():
+            if key == "lambda_max" and value is None:
+                continue
+            if key in ("samples", "eliteness", "max_updates", "max_rollouts", "converge_updates",
+                       "seed", "restarts"):
+                if not isinstance(value, int) or isinstance(value, bool) or value < (0 if key == "seed" else 1):
+                    raise self.fail(f"pibb.{key}", f"must be a positive integer, got {value!r}")
+            else:
+                self.number(value, f"pibb.{key}", positive=True)
+
+        formula_text = data["formula"]
+        if not isinstance(formula_text, str):
+            raise self.fail("formula", f"must be a string, got {formula_text!r}")
+        task = Task(
+            name=name, dimension=dimension, start=start, goal=goal, duration=duration, dt=dt,
+            formula_text=formula_text, regions=regions, obstacles=tuple(obstacles),
+            human_workspace=human_region, robot=robot, plane_height=plane_height,
+            n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
+            amplitude=amplitude, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
+            pibb=pibb, description=description, source=self.source,
+        )
+        try:
+            task.formula  # noqa: B018 - parse now, so a bad formula fails at load time
+        except FormulaSyntaxError as exc:
+            raise self.fail("formula", "\n" + str(exc)) from None
+        return task
+
+
+def builtin_tasks() -> list[str]:
+    """Names of the built-in tasks, sorted."""
+    folder = resources.files("pibb_tl.tasks")
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_task(task: str | Path | Task) -> Task:
+    """Load a task by built-in name or from a TOML file.
+
+    Parameters
+    ----------
+    task : str, Path or Task
+        A built-in name (see :func:`builtin_tasks`), a path to a task file, or
+        a :class:`Task` (returned as is).
+
+    Returns
+    -------
+    Task
+
+    Raises
+    ------
+    TaskFileError
+        If the name is neither a built-in task nor an existing file, the file
+        is not valid TOML, or its content is malformed.
+    """
+    if isinstance(task, Task):
+        return task
+    text_name = str(task)
+    builtin = resources.files("pibb_tl.tasks") / f"{text_name}.toml"
+    path = Path(text_name)
+    if not path.suffix and builtin.is_file():
+        source, raw = f"{text_name}.toml", builtin.read_text(encoding="utf-8")
+    elif path.is_file():
+        source, raw = str(path), path.read_text(encoding="utf-8")
+    else:
+        raise TaskFileError(
+            text_name, None,
+            _ERR_NOT_FOUND.format(name=text_name, builtins=", ".join(builtin_tasks())),
+        )
+    try:
+        data = tomllib.loads(raw)
+    except tomllib.TOMLDecodeError as exc:
+        raise TaskFileError(source, None, f"not valid TOML: {exc}") from None
+    return Task.from_dict(data, source=source)
