@@ -1,0 +1,585 @@
+r"""Discrete dynamic movement primitives (DMPs), SPEC section 1.
+
+A DMP is a critically damped spring-damper pulled from a start ``y0`` to a goal
+``g`` and shaped by a learnable forcing term (Ijspeert et al. 2013, eq. 2.1-2.3;
+paper eq. 1-3). Per dimension, with a phase ``s`` shared by all dimensions:
+
+.. math::
+
+    \tau \dot z &= \alpha_z (\beta_z (g - y) - z) + f(s) \\
+    \tau \dot y &= z \\
+    \tau \dot s &= -\alpha_s s, \qquad s(0) = 1 \\
+    f(s) &= a \sum_i \theta_i \frac{\psi_i(s)\, s}{\sum_l \psi_l(s)}, \qquad
+    \psi_i(s) = \exp\!\Big(-\frac{(s - c_i)^2}{2 \sigma_i}\Big)
+
+where ``a`` is the forcing scale of the dimension: ``g - y0`` (the paper), a
+user amplitude, or 1. Time is in seconds, positions in the units of ``start``
+and ``goal`` (metres for the paper's cases).
+
+For a fixed start and goal the system is linear in ``theta``, so the whole
+trajectory is affine in ``theta``:
+
+.. math::
+
+    Y(\theta) = Y_0 + \theta R
+
+with ``Y_0`` the unforced (``theta = 0``) trajectory and ``R`` a response
+matrix of shape ``(P, T * D)``. Both are computed once in the constructor; a
+rollout of ``M`` parameter vectors is then a single ``(M, P) @ (P, T*D)``
+matrix product.
+
+References
+----------
+.. [1] Ijspeert, A. J., Nakanishi, J., Hoffmann, H., Pastor, P., Schaal, S.
+   (2013). Dynamical Movement Primitives: Learning Attractor Models for Motor
+   Behaviors. Neural Computation 25(2), 328-373. doi:10.1162/NECO_a_00393
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["DMP", "DMPRollout", "ImmobileDimensionWarning", "SCALINGS"]
+
+SCALINGS: tuple[str, ...] = ("g-y0", "amplitude", "none")
+
+# Phase value reached at t = duration when alpha_s is not given (SPEC section 1).
+FINAL_PHASE: float = 0.01
+
+# Forcing-term samples per output step for the first-order hold; the response
+# is computed once, so accuracy is cheap (see DMP docstring).
+DEFAULT_SUBSTEPS: int = 10
+
+# Below this |g - y0| the default scaling leaves a dimension without forcing.
+_IMMOBILE_ATOL: float = 1e-12
+
+ERR_START_SHAPE = "start must be a non-empty 1-D array of finite numbers (one entry per dimension); got shape {shape}"
+ERR_GOAL_SHAPE = "goal must have the same shape as start {expected}; got shape {shape}"
+ERR_NOT_FINITE = "{name} must be finite; got {value}"
+ERR_DT = "dt must be a positive number of seconds; got {dt!r}"
+ERR_DURATION = "duration must be larger than dt (both in seconds); got duration={duration!r}, dt={dt!r}"
+ERR_DURATION_MULTIPLE = (
+    "duration must be an integer multiple of dt so that the last sample lies at t = duration; "
+    "got duration={duration!r}, dt={dt!r} (duration / dt = {ratio!r})"
+)
+ERR_N_BASIS = "n_basis must be a positive integer; got {n_basis!r}"
+ERR_POSITIVE = "{name} must be a positive finite number; got {value!r}"
+ERR_SCALING = "scaling must be one of {choices}; got {scaling!r}"
+ERR_AMPLITUDE_MISSING = "scaling='amplitude' needs amplitude: one number or one per dimension ({dims} values)"
+ERR_AMPLITUDE_SHAPE = "amplitude must be a scalar or have shape ({dims},); got shape {shape}"
+ERR_AMPLITUDE_UNUSED = "amplitude is only used with scaling='amplitude'; got scaling={scaling!r}"
+ERR_SUBSTEPS = "substeps must be a positive integer; got {substeps!r}"
+ERR_THETA_SHAPE = "theta must have shape ({n_params},) or (M, {n_params}) (D={dims} dimensions x {n_basis} basis functions, dimension-major); got shape {shape}"
+ERR_THETA_FINITE = "theta must be finite (no NaN or inf); got non-finite values in the samples at rows {rows}"
+WARN_IMMOBILE = (
+    "dimension(s) {dims} of the DMP have start == goal; with scaling='g-y0' the forcing term is "
+    "multiplied by g - y0 = 0, so these dimensions cannot move whatever theta is. "
+    "Use scaling='amplitude' (with an amplitude per dimension) or scaling='none'."
+)
+
+
+class ImmobileDimensionWarning(UserWarning):
+    """A DMP dimension cannot move: scaling ``"g-y0"`` with ``start == goal``."""
+
+
+class DMPRollout(NamedTuple):
+    """Trajectory of a DMP rollout.
+
+    Attributes
+    ----------
+    positions : numpy.ndarray
+        ``y`` in the units of start/goal (metres), shape ``(T, D)`` or ``(M, T, D)``.
+    velocities : numpy.ndarray
+        ``dy/dt = z / tau`` in units per second, same shape.
+    accelerations : numpy.ndarray
+        ``d2y/dt2 = (alpha_z (beta_z (g - y) - z) + f) / tau^2`` in units per
+        second squared, same shape.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+
+def _expm(a: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring with a Taylor series.
+
+    Only used on small (4 x 4) matrices; avoids a SciPy dependency. The
+    matrix is scaled to norm <= 0.5, where 20 Taylor terms are exact to
+    machine precision, then squared back.
+    """
+    norm = float(np.linalg.norm(a, ord=np.inf))
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    scaled = a / (2.0**squarings)
+    result = np.eye(a.shape[0])
+    term = np.eye(a.shape[0])
+    for k in range(1, 21):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def _as_float(value: object, name: str) -> float:
+    try:
+        out = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(ERR_POSITIVE.format(name=name, value=value)) from None
+    if not math.isfinite(out) or out <= 0.0:
+        raise ValueError(ERR_POSITIVE.format(name=name, value=value))
+    return out
+
+
+class DMP:
+    r"""Discrete dynamic movement primitive with a precomputed linear response.
+
+    Parameters
+    ----------
+    start : array_like, shape (D,)
+        Start position ``y0`` (metres for the paper's cases).
+    goal : array_like, shape (D,)
+        Goal position ``g``, same units.
+    duration : float, default 1.0
+        Movement duration in seconds; also the time constant ``tau``.
+    dt : float, default 0.01
+        Sampling period in seconds. ``duration`` must be an integer multiple
+        of ``dt``. The trajectory has ``T = round(duration / dt) + 1`` samples,
+        ``t = 0, dt, ..., duration``.
+    n_basis : int, default 10
+        Basis functions per dimension (``kappa``).
+    alpha_z : float, default 25.0
+        Spring-damper gain.
+    beta_z : float, optional
+        Spring gain; default ``alpha_z / 4`` (critically damped).
+    scaling : {"g-y0", "amplitude", "none"}, default "g-y0"
+        Forcing scale ``a`` per dimension: ``g - y0`` (Ijspeert et al.; a
+        dimension with ``start == goal`` then cannot move and an
+        :class:`ImmobileDimensionWarning` is issued), the user's
+        ``amplitude``, or 1.
+    amplitude : float or array_like, shape (D,), optional
+        Per-dimension forcing scale, required by (and only allowed with)
+        ``scaling="amplitude"``.
+    alpha_s : float, optional
+        Phase decay rate; default ``-ln(0.01)`` so that ``s(duration) = 0.01``.
+    substeps : int, default 10
+        Forcing-term samples per ``dt`` used when computing the response
+        (keyword-only; see Notes).
+
+    Notes
+    -----
+    **Basis.** Centres are spaced evenly in time: with ``t_i`` evenly spaced
+    over ``[0, duration]`` (``t_0 = 0`` alone when ``n_basis = 1``),
+    ``c_i = exp(-alpha_s t_i / tau)``. Widths (variances) come from the
+    spacing of neighbouring centres,
+
+    .. math::
+
+        \sigma_i = \tfrac12 (c_{i+1} - c_i)^2 \ (i < \kappa - 1), \qquad
+        \sigma_{\kappa-1} = \sigma_{\kappa-2},
+
+    i.e. ``psi_i = exp(-(s - c_i)^2 / (c_{i+1} - c_i)^2)``, the usual
+    ``h_i = 1 / (c_{i+1} - c_i)^2`` choice; two neighbouring kernels cross at
+    ``exp(-1/4) ~ 0.78`` of their peak. With one basis function,
+    ``sigma_0 = (1 - s(duration))^2 / 2`` (irrelevant after normalisation).
+
+    **Integration.** Per dimension the state ``x = (y - g, z)`` obeys the
+    linear system ``dx/dt = A x + b f(t)``,
+    ``A = [[0, 1], [-alpha_z beta_z, -alpha_z]] / tau``, ``b = (0, 1 / tau)``.
+    It is discretised exactly (matrix exponential of the system augmented
+    with the input and its slope), with the forcing term held first-order
+    (piecewise linear) between ``substeps`` samples per ``dt``. The
+    unforced part (``theta = 0``) is therefore exact up to rounding: it
+    equals the closed form ``y(t) = g + (y0 - g)(1 + w t) e^{-w t}``,
+    ``w = alpha_z / (2 tau)``, for the critically damped default. The forced
+    part differs from the continuous solution by ``O((dt / substeps)^2)``.
+
+    Velocities are ``z / tau``; accelerations are evaluated from the ODE at
+    the samples. Forcing is zero-velocity at ``t = 0`` (``z(0) = 0``).
+
+    References
+    ----------
+    .. [1] Ijspeert, A. J., Nakanishi, J., Hoffmann, H., Pastor, P., Schaal, S.
+       (2013). Dynamical Movement Primitives: Learning Attractor Models for
+       Motor Behaviors. Neural Computation 25(2), 328-373.
+
+    Examples
+    --------
+    >>> dmp = DMP([0.0, 0.0], [1.0, 1.0])
+    >>> dmp.n_params, dmp.n_steps
+    (20, 101)
+    >>> Y = dmp.positions(np.zeros((5, dmp.n_params)))
+    >>> Y.shape
+    (5, 101, 2)
+    """
+
+    def __init__(
+        self,
+        start: ArrayLike,
+        goal: ArrayLike,
+        duration: float = 1.0,
+        dt: float = 0.01,
+        n_basis: int = 10,
+        alpha_z: float = 25.0,
+        beta_z: float | None = None,
+        scaling: str = "g-y0",
+        amplitude: ArrayLike | None = None,
+        alpha_s: float | None = None,
+        *,
+        substeps: int = DEFAULT_SUBSTEPS,
+    ) -> None:
+        start_arr = np.asarray(start, dtype=float)
+        if start_arr.ndim == 0:
+            start_arr = start_arr.reshape(1)
+        if start_arr.ndim != 1 or start_arr.size == 0:
+            raise ValueError(ERR_START_SHAPE.format(shape=np.shape(start)))
+        goal_arr = np.asarray(goal, dtype=float)
+        if goal_arr.ndim == 0 and start_arr.size == 1:
+            goal_arr = goal_arr.reshape(1)
+        if goal_arr.shape != start_arr.shape:
+            raise ValueError(ERR_GOAL_SHAPE.format(expected=start_arr.shape, shape=goal_arr.shape))
+        for name, arr in (("start", start_arr), ("goal", goal_arr)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(ERR_NOT_FINITE.format(name=name, value=arr.tolist()))
+
+        try:
+            dt_f = float(dt)
+        except (TypeError, ValueError):
+            raise ValueError(ERR_DT.format(dt=dt)) from None
+        if not math.isfinite(dt_f) or dt_f <= 0.0:
+            raise ValueError(ERR_DT.format(dt=dt))
+        try:
+            duration_f = float(duration)
+        except (TypeError, ValueError):
+            raise ValueError(ERR_DURATION.format(duration=duration, dt=dt)) from None
+        if not math.isfinite(duration_f) or duration_f <= dt_f:
+            raise ValueError(ERR_DURATION.format(duration=duration, dt=dt))
+        ratio = duration_f / dt_f
+        intervals = int(round(ratio))
+        # A relative slack absorbs decimal representation error (1.0 / 0.01).
+        if abs(ratio - intervals) > 1e-9 * max(1.0, ratio):
+            raise ValueError(ERR_DURATION_MULTIPLE.format(duration=duration, dt=dt, ratio=ratio))
+
+        if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 1:
+            raise ValueError(ERR_N_BASIS.format(n_basis=n_basis))
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(ERR_SUBSTEPS.format(substeps=substeps))
+        alpha_z_f = _as_float(alpha_z, "alpha_z")
+        beta_z_f = alpha_z_f / 4.0 if beta_z is None else _as_float(beta_z, "beta_z")
+        alpha_s_f = -math.log(FINAL_PHASE) if alpha_s is None else _as_float(alpha_s, "alpha_s")
+
+        if scaling not in SCALINGS:
+            raise ValueError(ERR_SCALING.format(choices=SCALINGS, scaling=scaling))
+        dims = start_arr.size
+        if scaling == "amplitude":
+            if amplitude is None:
+                raise ValueError(ERR_AMPLITUDE_MISSING.format(dims=dims))
+            amp = np.asarray(amplitude, dtype=float)
+            if amp.ndim == 0:
+                amp = np.full(dims, float(amp))
+            if amp.shape != (dims,):
+                raise ValueError(ERR_AMPLITUDE_SHAPE.format(dims=dims, shape=np.shape(amplitude)))
+            if not np.all(np.isfinite(amp)):
+                raise ValueError(ERR_NOT_FINITE.format(name="amplitude", value=amp.tolist()))
+            scale = amp.copy()
+        else:
+            if amplitude is not None:
+                raise ValueError(ERR_AMPLITUDE_UNUSED.format(scaling=scaling))
+            scale = goal_arr - start_arr if scaling == "g-y0" else np.ones(dims)
+            if scaling == "g-y0":
+                immobile = np.flatnonzero(np.abs(scale) <= _IMMOBILE_ATOL)
+                if immobile.size:
+                    warnings.warn(
+                        WARN_IMMOBILE.format(dims=immobile.tolist()),
+                        ImmobileDimensionWarning,
+                        stacklevel=2,
+                    )
+
+        self._start = start_arr
+        self._goal = goal_arr
+        self._duration = duration_f
+        self._dt = dt_f
+        self._n_basis = int(n_basis)
+        self._alpha_z = alpha_z_f
+        self._beta_z = beta_z_f
+        self._alpha_s = alpha_s_f
+        self._scaling = scaling
+        self._scale = scale
+        self._substeps = int(substeps)
+        self._n_steps = intervals + 1
+        self._times = np.arange(self._n_steps) * dt_f
+        self._times[-1] = duration_f
+
+        tau = duration_f
+        if self._n_basis == 1:
+            t_centres = np.zeros(1)
+        else:
+            t_centres = np.linspace(0.0, duration_f, self._n_basis)
+        self._centers = np.exp(-alpha_s_f * t_centres / tau)
+        if self._n_basis == 1:
+            spacing = np.array([1.0 - math.exp(-alpha_s_f)])
+        else:
+            spacing = np.abs(np.diff(self._centers))
+            spacing = np.append(spacing, spacing[-1])
+        self._widths = 0.5 * spacing**2
+
+        self._build_response()
+
+    # ------------------------------------------------------------------ basis
+    def phase(self, t: ArrayLike) -> np.ndarray:
+        """Phase ``s(t) = exp(-alpha_s t / tau)`` at times ``t`` (seconds)."""
+        return np.exp(-self._alpha_s * np.asarray(t, dtype=float) / self._duration)
+
+    def basis(self, s: ArrayLike) -> np.ndarray:
+        r"""Normalised, phase-gated basis ``psi_i(s) s / sum_l psi_l(s)``.
+
+        Parameters
+        ----------
+        s : array_like, shape (N,)
+            Phase values.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n_basis)
+            Multiply by ``a * theta_d`` to get the forcing term of dimension d.
+        """
+        s_arr = np.atleast_1d(np.asarray(s, dtype=float))
+        log_psi = -((s_arr[:, None] - self._centers[None, :]) ** 2) / (2.0 * self._widths[None, :])
+        # Normalise in the log domain: far from every centre all psi underflow.
+        log_psi -= log_psi.max(axis=1, keepdims=True)
+        psi = np.exp(log_psi)
+        return psi / psi.sum(axis=1, keepdims=True) * s_arr[:, None]
+
+    # --------------------------------------------------------------- response
+    def _build_response(self) -> None:
+        """Compute ``Y0, V0, A0`` and the response matrices, once."""
+        tau, az, bz = self._duration, self._alpha_z, self._beta_z
+        dims, kappa, steps, sub = self.dimension, self._n_basis, self._n_steps, self._substeps
+        h = self._dt / sub
+
+        # Augmented system (x, u, du/dt): exp gives the exact first-order-hold map.
+        aug = np.zeros((4, 4))
+        aug[0, 1] = 1.0 / tau
+        aug[1, 0] = -az * bz / tau
+        aug[1, 1] = -az / tau
+        aug[1, 2] = 1.0 / tau
+        aug[2, 3] = 1.0
+        e = _expm(aug * h)
+        phi, g0, g1 = e[:2, :2], e[:2, 2], e[:2, 3] / h
+
+        fine_t = np.arange((steps - 1) * sub + 1) * h
+        # Column layout: D unforced columns (x0 = (y0 - g, 0)), then kappa unit
+        # forcing columns (x0 = 0, u = basis_i).
+        u = np.zeros((fine_t.size, dims + kappa))
+        u[:, dims:] = self.basis(self.phase(fine_t))
+        x = np.zeros((2, dims + kappa))
+        x[0, :dims] = self._start - self._goal
+        out_e = np.empty((steps, dims + kappa))
+        out_z = np.empty((steps, dims + kappa))
+        out_e[0], out_z[0] = x[0], x[1]
+        du = np.diff(u, axis=0)
+        for n in range(fine_t.size - 1):
+            x = phi @ x + np.outer(g0, u[n]) + np.outer(g1, du[n])
+            if (n + 1) % sub == 0:
+                k = (n + 1) // sub
+                out_e[k], out_z[k] = x[0], x[1]
+        u_s = u[::sub]
+        out_v = out_z / tau
+        out_a = (-az * bz * out_e - az * out_z + u_s) / tau**2
+
+        self._y0 = self._goal[None, :] + out_e[:, :dims]
+        self._v0 = out_v[:, :dims].copy()
+        self._a0 = out_a[:, :dims].copy()
+
+        p = dims * kappa
+        resp = np.zeros((3, p, steps, dims))
+        for d in range(dims):
+            rows = slice(d * kappa, (d + 1) * kappa)
+            resp[0, rows, :, d] = self._scale[d] * out_e[:, dims:].T
+            resp[1, rows, :, d] = self._scale[d] * out_v[:, dims:].T
+            resp[2, rows, :, d] = self._scale[d] * out_a[:, dims:].T
+        self._r_pos = np.ascontiguousarray(resp[0].reshape(p, steps * dims))
+        self._r_vel = np.ascontiguousarray(resp[1].reshape(p, steps * dims))
+        self._r_acc = np.ascontiguousarray(resp[2].reshape(p, steps * dims))
+        self._y0_flat = self._y0.reshape(-1)
+        self._v0_flat = self._v0.reshape(-1)
+        self._a0_flat = self._a0.reshape(-1)
+        for arr in (self._y0, self._v0, self._a0, self._r_pos, self._r_vel, self._r_acc):
+            arr.setflags(write=False)
+
+    # --------------------------------------------------------------- rollouts
+    def _check_theta(self, theta: ArrayLike) -> np.ndarray:
+        arr = np.asarray(theta, dtype=float)
+        if arr.ndim not in (1, 2) or arr.shape[-1] != self.n_params:
+            raise ValueError(
+                ERR_THETA_SHAPE.format(
+                    n_params=self.n_params, dims=self.dimension, n_basis=self._n_basis, shape=np.shape(theta)
+                )
+            )
+        if not np.isfinite(arr).all():
+            bad = np.flatnonzero(~np.isfinite(arr.reshape(-1, self.n_params)).all(axis=1))
+            raise ValueError(ERR_THETA_FINITE.format(rows=bad.tolist()))
+        return arr
+
+    def _shape_out(self, flat: np.ndarray) -> np.ndarray:
+        return flat.reshape(flat.shape[:-1] + (self._n_steps, self.dimension))
+
+    def positions(self, theta: ArrayLike) -> np.ndarray:
+        r"""Positions only (the fast path): ``Y0 + theta @ R``.
+
+        Parameters
+        ----------
+        theta : array_like, shape (P,) or (M, P)
+            Shape parameters, dimension-major: ``theta[d*kappa:(d+1)*kappa]``
+            drives dimension ``d``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (T, D) or (M, T, D)
+            Positions in the units of start/goal.
+
+        Raises
+        ------
+        ValueError
+            Wrong shape or non-finite entries.
+        """
+        arr = self._check_theta(theta)
+        return self._shape_out(arr @ self._r_pos + self._y0_flat)
+
+    def rollout(self, theta: ArrayLike) -> DMPRollout:
+        """Positions, velocities and accelerations for one or a batch of ``theta``.
+
+        Parameters
+        ----------
+        theta : array_like, shape (P,) or (M, P)
+            Shape parameters, dimension-major.
+
+        Returns
+        -------
+        DMPRollout
+            Arrays of shape ``(T, D)`` for ``theta`` of shape ``(P,)``, else
+            ``(M, T, D)``; metres, metres per second, metres per second squared
+            (for start/goal in metres).
+
+        Raises
+        ------
+        ValueError
+            Wrong shape or non-finite entries.
+        """
+        arr = self._check_theta(theta)
+        return DMPRollout(
+            self._shape_out(arr @ self._r_pos + self._y0_flat),
+            self._shape_out(arr @ self._r_vel + self._v0_flat),
+            self._shape_out(arr @ self._r_acc + self._a0_flat),
+        )
+
+    def forcing(self, theta: ArrayLike) -> np.ndarray:
+        """Forcing term ``f`` at the samples, shape ``(T, D)`` or ``(M, T, D)``."""
+        arr = self._check_theta(theta)
+        b = self.basis(self.phase(self._times))  # (T, kappa)
+        th = arr.reshape(arr.shape[:-1] + (self.dimension, self._n_basis))
+        return np.einsum("...dk,tk->...td", th, b) * self._scale
+
+    # ------------------------------------------------------------- properties
+    @property
+    def start(self) -> np.ndarray:
+        """Start position ``y0``, shape ``(D,)`` (copy)."""
+        return self._start.copy()
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Goal position ``g``, shape ``(D,)`` (copy)."""
+        return self._goal.copy()
+
+    @property
+    def dimension(self) -> int:
+        """Number of dimensions ``D``."""
+        return int(self._start.size)
+
+    @property
+    def n_basis(self) -> int:
+        """Basis functions per dimension ``kappa``."""
+        return self._n_basis
+
+    @property
+    def n_params(self) -> int:
+        """Length of ``theta``: ``D * n_basis``."""
+        return self.dimension * self._n_basis
+
+    @property
+    def n_steps(self) -> int:
+        """Samples per trajectory ``T = round(duration / dt) + 1``."""
+        return self._n_steps
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times in seconds, shape ``(T,)``, from 0 to duration."""
+        return self._times.copy()
+
+    @property
+    def duration(self) -> float:
+        """Movement duration (and ``tau``) in seconds."""
+        return self._duration
+
+    @property
+    def tau(self) -> float:
+        """Time constant ``tau`` (= duration) in seconds."""
+        return self._duration
+
+    @property
+    def dt(self) -> float:
+        """Sampling period in seconds."""
+        return self._dt
+
+    @property
+    def alpha_z(self) -> float:
+        return self._alpha_z
+
+    @property
+    def beta_z(self) -> float:
+        return self._beta_z
+
+    @property
+    def alpha_s(self) -> float:
+        return self._alpha_s
+
+    @property
+    def scaling(self) -> str:
+        return self._scaling
+
+    @property
+    def amplitude(self) -> np.ndarray:
+        """Effective forcing scale ``a`` per dimension, shape ``(D,)``."""
+        return self._scale.copy()
+
+    @property
+    def centers(self) -> np.ndarray:
+        """Basis centres ``c_i`` in phase, shape ``(n_basis,)``."""
+        return self._centers.copy()
+
+    @property
+    def widths(self) -> np.ndarray:
+        """Basis variances ``sigma_i`` in phase, shape ``(n_basis,)``."""
+        return self._widths.copy()
+
+    @property
+    def response(self) -> np.ndarray:
+        """Position response matrix ``R``, shape ``(P, T * D)`` (read-only)."""
+        return self._r_pos
+
+    @property
+    def unforced(self) -> DMPRollout:
+        """The ``theta = 0`` rollout, arrays of shape ``(T, D)`` (read-only)."""
+        return DMPRollout(self._y0, self._v0, self._a0)
+
+    def __repr__(self) -> str:
+        return (
+            f"DMP(start={self._start.tolist()}, goal={self._goal.tolist()}, duration={self._duration}, "
+            f"dt={self._dt}, n_basis={self._n_basis}, alpha_z={self._alpha_z}, beta_z={self._beta_z}, "
+            f"scaling={self._scaling!r}, alpha_s={self._alpha_s})"
+        )
