@@ -43,6 +43,10 @@ __all__ = [
 COST_MODES = ("satisfy", "margin")
 ROBOTS = ("point", "ur5e")
 
+#: Default cost mode. The paper's ``satisfy`` stops improving at the first
+#: satisfying trajectory, which leaves the route of a weighted ``or`` to chance;
+#: ``margin`` keeps improving (see docs/training.md for the measurements).
+DEFAULT_COST_MODE = "margin"
 #: Default margin of the ``margin`` cost mode, in the task's units (metres).
 DEFAULT_MARGIN = 0.1
 
@@ -125,8 +129,8 @@ class Task:
         DMP settings (SPEC section 1).
     k1, k2 : float
         Smoothing sharpness of the soft min and soft max (SPEC section 4).
-    cost_mode : {"satisfy", "margin"}
-        ``J = max(0, -rho~)`` (the paper) or ``J = max(0, margin - rho~)``.
+    cost_mode : {"margin", "satisfy"}
+        ``J = max(0, margin - rho~)`` (default) or ``J = max(0, -rho~)`` (the paper).
     margin : float
         Margin of the ``margin`` mode, in metres.
     pibb : Mapping[str, Any]
@@ -154,7 +158,7 @@ class Task:
     amplitude: tuple[float, ...] | None = None
     k1: float = DEFAULT_K1
     k2: float = DEFAULT_K2
-    cost_mode: str = "satisfy"
+    cost_mode: str = "margin"
     margin: float = DEFAULT_MARGIN
     pibb: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     description: str = ""
@@ -420,7 +424,7 @@ class _TaskReader:
         k2 = self.number(smoothing.get("k2", DEFAULT_K2), "smoothing.k2", positive=True)
 
         cost = self.table(data.get("cost", {}), "cost", _COST_KEYS)
-        cost_mode = self.choice(cost.get("mode", "satisfy"), "cost.mode", COST_MODES)
+        cost_mode = self.choice(cost.get("mode", DEFAULT_COST_MODE), "cost.mode", COST_MODES)
         margin = self.number(cost.get("margin", DEFAULT_MARGIN), "cost.margin", positive=True)
 
         pibb = dict(self.table(data.get("pibb", {}), "pibb", PIBB_KEYS))

@@ -1,0 +1,160 @@
+"""Figures: learning curves and trajectories over a task's regions (matplotlib).
+
+Everything is drawn with matplotlib's non-interactive ``Agg`` backend, so the
+functions work on headless machines and never open a window. Each function
+writes one PNG and returns its path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from pibb_tl.regions import Region
+    from pibb_tl.task import Task
+
+__all__ = ["plot_learning_curves", "plot_mean_std_curves", "plot_trajectories", "draw_region"]
+
+_OBSTACLE_COLOUR = "#c0392b"
+_REGION_COLOURS = ("#2e86c1", "#28b463", "#d68910", "#8e44ad", "#17a589", "#cb4335")
+_HUMAN_COLOUR = "#f5cba7"
+
+
+def _pyplot():
+    # Imported lazily and with Agg forced: plotting is optional at import time
+    # of the library, and a headless node has no display for other backends.
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    _pyplot().close(fig)
+    return path
+
+
+def draw_region(ax, region: Region, *, colour: str, label: str | None, filled: bool = True) -> None:
+    """Draw a region's x-y footprint (circle or rectangle) on ``ax``."""
+    from matplotlib.patches import Circle, Rectangle
+
+    spec = region.to_dict()
+    cx, cy = spec["center"][0], spec["center"][1]
+    style = dict(facecolor=colour if filled else "none", edgecolor=colour, alpha=0.35 if filled else 1.0)
+    if spec["shape"] == "box":
+        hx, hy = spec["half_size"][0], spec["half_size"][1]
+        ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, **style))
+    else:  # sphere and cylinder both project to a circle
+        ax.add_patch(Circle((cx, cy), spec["radius"], **style))
+    if label:
+        ax.annotate(label, (cx, cy), ha="center", va="center", fontsize=11, weight="bold")
+
+
+def plot_trajectories(
+    task: Task,
+    trajectories: np.ndarray | Sequence[np.ndarray],
+    path: str | Path,
+    *,
+    title: str | None = None,
+    highlight: int | None = None,
+) -> Path:
+    """Plot trajectories (x-y) over the task's regions, obstacles and S/G.
+
+    Parameters
+    ----------
+    task : Task
+    trajectories : array (T, D), (M, T, D) or a sequence of (T, D) arrays
+        In the task's coordinates (metres); only x and y are drawn.
+    path : path of the PNG to write.
+    title : str, optional
+    highlight : int, optional
+        Index of a trajectory to draw thicker (e.g. the best run).
+    """
+    plt = _pyplot()
+    trajs = [np.asarray(trajectories)] if np.ndim(trajectories) == 2 else list(trajectories)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    if task.human_workspace is not None:
+        draw_region(ax, task.human_workspace, colour=_HUMAN_COLOUR, label=None)
+    colours = iter(_REGION_COLOURS * 4)
+    for name, region in task.regions.items():
+        is_obstacle = name in task.obstacles
+        draw_region(ax, region, colour=_OBSTACLE_COLOUR if is_obstacle else next(colours), label=name)
+    for i, Y in enumerate(trajs):
+        emphasis = highlight is None and len(trajs) == 1 or i == highlight
+        ax.plot(Y[:, 0], Y[:, 1], color="k", lw=2.0 if emphasis else 0.8, alpha=1.0 if emphasis else 0.45)
+    ax.plot(*task.start[:2], "ks", ms=8)
+    ax.annotate("S", task.start[:2], textcoords="offset points", xytext=(-12, -12))
+    ax.plot(*task.goal[:2], "k*", ms=12)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or f"{task.name}: {task.formula_text}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.autoscale_view()
+    return _save(fig, path)
+
+
+def plot_learning_curves(
+    curves: Mapping[str, Sequence[float]],
+    path: str | Path,
+    *,
+    title: str = "Learning curve",
+    ylabel: str = "cost of the mean theta",
+) -> Path:
+    """Plot one cost-per-update curve for each label (e.g. each restart)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, values in curves.items():
+        values = np.asarray(values, dtype=float)
+        ax.plot(np.arange(1, len(values) + 1), values, label=label, lw=1.5)
+    ax.set_xlabel("update")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if len(curves) > 1:
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_mean_std_curves(
+    runs_by_method: Mapping[str, Sequence[Sequence[float]]],
+    path: str | Path,
+    *,
+    title: str = "Learning curves (mean and std over runs)",
+    ylabel: str = "normalised cost",
+    normalise: bool = True,
+) -> Path:
+    """Mean and standard deviation of learning curves over runs (paper Fig. 1b).
+
+    Runs that stopped early (converged) are padded with their last value, so a
+    converged run keeps counting as converged. With ``normalise`` each run is
+    divided by its first value, which puts costs of different units (wTLTL and
+    the conventional cost) on one axis.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, runs in runs_by_method.items():
+        length = max(len(r) for r in runs)
+        padded = np.array([np.pad(np.asarray(r, float), (0, length - len(r)), mode="edge") for r in runs])
+        if normalise:
+            first = padded[:, :1]
+            padded = np.divide(padded, first, out=np.zeros_like(padded), where=first > 0)
+        mean, std = padded.mean(axis=0), padded.std(axis=0)
+        x = np.arange(1, length + 1)
+        ax.plot(x, mean, label=f"{label} (n={len(runs)})")
+        ax.fill_between(x, mean - std, mean + std, alpha=0.25)
+    ax.set_xlabel("update")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

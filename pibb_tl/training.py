@@ -1,0 +1,474 @@
+"""Training a task with PI^BB: cost functions, restarts, results on disk.
+
+Two methods are offered (``docs/training.md`` has the measurements behind the
+choice of default):
+
+``reliable`` (the default of :func:`train` and ``pibb-tl train``)
+    Margin cost ``J = max(0, m - rho~)`` with ``m = 0.1`` and several
+    independent PI^BB restarts (default 4, seeds spawned from the run's seed);
+    the restart whose final mean has the highest smoothed robustness wins
+    (satisfying restarts first). The margin keeps PI^BB improving after the
+    first satisfying trajectory, so the weights of an ``or`` decide the route
+    instead of whichever side the first updates escaped to.
+``paper``
+    The paper's method: cost ``J = max(0, -rho~)``, one run, stopped as soon as
+    the mean's cost is 0.
+
+The optimizer never sees the task: it gets a function from a batch of
+parameter vectors ``(M, P)`` to costs ``(M,)``. For kinematic tasks that
+function is a DMP rollout (one matrix product) plus the compiled robustness;
+for the UR5e it runs the Gymnasium environment through a vector env.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pibb_tl.pibb import PIBB
+from pibb_tl.task import Task, load_task
+
+__all__ = [
+    "METHODS",
+    "TrainSettings",
+    "RestartSummary",
+    "TrainResult",
+    "settings_for",
+    "make_cost_function",
+    "regions_visited",
+    "train",
+    "save_result",
+]
+
+METHODS = ("reliable", "paper")
+DEFAULT_RESTARTS = 4
+DEFAULT_MAX_UPDATES = 200
+#: Margin-mode stopping rule: a restart stops once its best mean cost has not
+#: improved by more than ``min_improvement`` in ``patience`` updates.
+DEFAULT_PATIENCE = 25
+DEFAULT_MIN_IMPROVEMENT = 1e-4
+
+CostFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainSettings:
+    """Everything that decides a training run besides the task.
+
+    Resolved by :func:`settings_for` from (lowest to highest priority) the
+    method's defaults, the task file's ``[cost]`` and ``[pibb]`` tables, and
+    explicit overrides.
+    """
+
+    method: str = "reliable"
+    cost_mode: str = "margin"
+    margin: float = 0.1
+    restarts: int = DEFAULT_RESTARTS
+    seed: int = 0
+    max_updates: int = DEFAULT_MAX_UPDATES
+    max_rollouts: int | None = None
+    converge_updates: int = 1
+    patience: int | None = DEFAULT_PATIENCE
+    samples: int = 20
+    eliteness: float = 10.0
+    lambda_init: float = 0.05
+    lambda_min: float = 0.05
+    lambda_max: float | None = None
+
+    def pibb_kwargs(self) -> dict[str, Any]:
+        return dict(
+            lambda_init=self.lambda_init, lambda_min=self.lambda_min, lambda_max=self.lambda_max,
+            samples=self.samples, eliteness=self.eliteness,
+        )
+
+
+def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> TrainSettings:
+    """Resolve the training settings of ``task`` for ``method``.
+
+    Parameters
+    ----------
+    task : Task
+    method : {"reliable", "paper"}
+    **overrides
+        Any :class:`TrainSettings` field; ``None`` values are ignored so that
+        unset command-line options fall through to the task file.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or setting.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown training method {method!r}; choose one of {', '.join(METHODS)}")
+    fields = {f.name for f in dataclasses.fields(TrainSettings)}
+    values: dict[str, Any] = {"method": method}
+    if method == "reliable":
+        values.update(cost_mode=task.cost_mode, margin=task.margin, restarts=DEFAULT_RESTARTS)
+    else:
+        values.update(cost_mode="satisfy", restarts=1, patience=None)
+    for key, value in task.pibb.items():
+        if key in fields and not (method == "paper" and key == "restarts"):
+            values[key] = value
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ValueError(f"unknown training setting {key!r}")
+        if value is not None:
+            values[key] = value
+    if values["cost_mode"] == "satisfy" and overrides.get("patience") is None:
+        # Cost 0 is reachable and final in satisfy mode: stop there, not on a plateau.
+        values["patience"] = None
+    return TrainSettings(**values)
+
+
+def regions_visited(task: Task, trajectory: np.ndarray) -> list[str]:
+    """Names of the task's (non-obstacle) regions that ``trajectory`` enters, in order of first entry."""
+    Y = np.asarray(trajectory, dtype=float)
+    entries = []
+    for name, region in task.regions.items():
+        if name in task.obstacles:
+            continue
+        inside = np.flatnonzero(region.signed_distance(Y) <= 0.0)
+        if inside.size:
+            entries.append((int(inside[0]), name))
+    return [name for _, name in sorted(entries)]
+
+
+class _EnvCost:
+    """Cost of a batch of parameter vectors, measured by running a Gymnasium env.
+
+    Uses a vector env with ``workers`` copies (``SyncVectorEnv`` for 0 or 1
+    worker, ``AsyncVectorEnv`` with the ``spawn`` context otherwise: forked
+    workers hang when the parent already holds a GL context).
+    """
+
+    def __init__(self, task: Task, env_id: str, workers: int, seed: int) -> None:
+        import gymnasium as gym
+
+        n = max(1, workers)
+        if workers > 1:
+            self.envs = gym.make_vec(
+                env_id, num_envs=n, vectorization_mode="async",
+                vector_kwargs={"context": "spawn"}, task=task,
+            )
+        else:
+            self.envs = gym.make_vec(env_id, num_envs=1, vectorization_mode="sync", task=task)
+        self.n = n
+        self.seed = seed
+        self.calls = 0
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        thetas = np.atleast_2d(thetas)
+        costs = np.empty(len(thetas))
+        for lo in range(0, len(thetas), self.n):
+            chunk = thetas[lo : lo + self.n]
+            actions = np.zeros((self.n, thetas.shape[1]), dtype=self.envs.single_action_space.dtype)
+            actions[: len(chunk)] = chunk
+            # Every episode is a single step; an explicit reset before each batch
+            # keeps the vector env's autoreset bookkeeping out of the picture.
+            self.envs.reset(seed=self.seed + self.calls)
+            self.calls += 1
+            _, reward, _, _, _ = self.envs.step(actions)
+            costs[lo : lo + len(chunk)] = -np.asarray(reward[: len(chunk)], dtype=float)
+        return costs
+
+    def close(self) -> None:
+        self.envs.close()
+
+
+class _KinematicCost:
+    """Cost of a batch for a kinematic task: DMP rollout + compiled robustness."""
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+
+    def __call__(self, thetas: np.ndarray) -> np.ndarray:
+        return np.asarray(self.task.cost(self.task.dmp.positions(np.atleast_2d(thetas))), dtype=float)
+
+    def close(self) -> None:
+        pass
+
+
+def env_id_for(task: Task) -> str:
+    """The Gymnasium id that executes ``task`` (by its ``robot`` key)."""
+    return "pibb_tl/UR5eDMP-v0" if task.robot == "ur5e" else "pibb_tl/PointDMP-v0"
+
+
+def make_cost_function(task: Task, *, backend: str = "auto", workers: int = 0, seed: int = 0):
+    """A batch cost function ``(M, P) -> (M,)`` for ``task``, with a ``close()``.
+
+    Parameters
+    ----------
+    backend : {"auto", "kinematic", "env"}
+        ``auto`` uses the kinematic shortcut for point tasks and the
+        environment for the UR5e.
+    workers : int
+        Environment copies for the ``env`` backend (0 or 1: one, in process).
+    """
+    if backend == "auto":
+        backend = "env" if task.robot == "ur5e" else "kinematic"
+    if backend == "kinematic":
+        return _KinematicCost(task)
+    if backend == "env":
+        import pibb_tl.envs  # noqa: F401 - registers the environments
+
+        return _EnvCost(task, env_id_for(task), workers, seed)
+    raise ValueError(f"unknown cost backend {backend!r}; choose auto, kinematic or env")
+
+
+@dataclasses.dataclass
+class RestartSummary:
+    """One PI^BB run of a training job."""
+
+    seed: int
+    theta: np.ndarray
+    cost: float
+    robustness: float
+    smooth_robustness: float
+    satisfied: bool
+    updates: int
+    rollouts: int
+    wall_time_s: float
+    first_satisfied_update: int | None
+    curve: list[float]
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What :func:`train` found; :func:`save_result` writes it to a folder."""
+
+    task: Task
+    settings: TrainSettings
+    theta: np.ndarray
+    trajectory: np.ndarray
+    robustness: float
+    smooth_robustness: float
+    cost: float
+    satisfied: bool
+    route: list[str]
+    updates: int
+    rollouts: int
+    wall_time_s: float
+    best_restart: int
+    restarts: list[RestartSummary]
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON-ready summary written to ``result.json``."""
+        return {
+            "task": self.task.name,
+            "method": self.settings.method,
+            "cost_mode": self.settings.cost_mode,
+            "margin": self.settings.margin if self.settings.cost_mode == "margin" else None,
+            "seed": self.settings.seed,
+            "satisfied": self.satisfied,
+            "robustness": self.robustness,
+            "smooth_robustness": self.smooth_robustness,
+            "cost": self.cost,
+            "route": self.route,
+            "updates": self.updates,
+            "rollouts": self.rollouts,
+            "wall_time_s": self.wall_time_s,
+            "best_restart": self.best_restart,
+            "theta": "theta.npy",
+            "restarts": [
+                {
+                    "seed": r.seed, "satisfied": r.satisfied, "robustness": r.robustness,
+                    "smooth_robustness": r.smooth_robustness, "cost": r.cost, "updates": r.updates,
+                    "rollouts": r.rollouts, "wall_time_s": r.wall_time_s,
+                    "first_satisfied_update": r.first_satisfied_update,
+                }
+                for r in self.restarts
+            ],
+            "settings": dataclasses.asdict(self.settings),
+        }
+
+
+def _restart_seeds(seed: int, restarts: int) -> list[int]:
+    # Restart 0 uses the run's own seed, so `--restarts 1` reproduces a plain
+    # PI^BB run; further restarts draw independent seeds from it.
+    extra = np.random.SeedSequence(seed).generate_state(max(0, restarts - 1), dtype=np.uint32)
+    return [seed, *map(int, extra)]
+
+
+def evaluate(task: Task, theta: np.ndarray, *, backend: str = "auto") -> dict[str, Any]:
+    """Run ``theta`` once and report robustness, cost and the trajectory.
+
+    For the UR5e the numbers are computed on the achieved end-effector path.
+    """
+    theta = np.asarray(theta, dtype=float)
+    if backend == "auto":
+        backend = "env" if task.robot == "ur5e" else "kinematic"
+    if backend == "kinematic":
+        Y = task.dmp.positions(theta)
+        rho, rho_s = task.robustness(Y), task.robustness(Y, smooth=True)
+        return {"trajectory": Y, "robustness": rho, "smooth_robustness": rho_s,
+                "cost": float(task.cost_from_smooth_robustness(rho_s)), "satisfied": rho > 0}
+    import gymnasium as gym
+
+    import pibb_tl.envs  # noqa: F401
+
+    env = gym.make(env_id_for(task), task=task)
+    try:
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(theta.astype(env.action_space.dtype))
+    finally:
+        env.close()
+    info = dict(info)
+    info["satisfied"] = bool(info["satisfied"])
+    return info
+
+
+def train(
+    task: Task | str,
+    *,
+    method: str = "reliable",
+    seed: int = 0,
+    out_dir: str | Path | None = None,
+    backend: str = "auto",
+    workers: int = 0,
+    progress: bool = True,
+    **overrides: Any,
+) -> TrainResult:
+    """Learn DMP parameters that satisfy ``task``'s formula.
+
+    Parameters
+    ----------
+    task : Task or str
+        A task or anything :func:`pibb_tl.load_task` accepts.
+    method : {"reliable", "paper"}
+        See the module docstring.
+    seed : int
+        Seeds everything; the same seed gives the same result.
+    out_dir : path, optional
+        Where checkpoints go (``out_dir/checkpoints/restart-K.npz``). A run
+        interrupted at any moment and started again with the same arguments
+        resumes from the last checkpoint and ends where an uninterrupted run
+        ends.
+    backend, workers
+        See :func:`make_cost_function`.
+    progress : bool
+        Show a progress bar per restart.
+    **overrides
+        Any :class:`TrainSettings` field (``restarts=1``, ``max_updates=50``...).
+
+    Returns
+    -------
+    TrainResult
+    """
+    task = load_task(task)
+    settings = settings_for(task, method, seed=seed, **overrides)
+    if settings.cost_mode != task.cost_mode or settings.margin != task.margin:
+        task = task.replace(**{"cost.mode": settings.cost_mode, "cost.margin": settings.margin})
+    cost_fn = make_cost_function(task, backend=backend, workers=workers, seed=seed)
+    checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
+    summaries: list[RestartSummary] = []
+    start = time.perf_counter()
+    try:
+        for k, restart_seed in enumerate(_restart_seeds(settings.seed, settings.restarts)):
+            summaries.append(
+                _run_restart(task, settings, cost_fn, restart_seed, k, checkpoint_dir, progress, backend)
+            )
+    finally:
+        cost_fn.close()
+    wall = time.perf_counter() - start
+    # Satisfying restarts first, then the highest smoothed robustness: the
+    # margin cost saturates at 0, the robustness keeps ranking.
+    best = max(range(len(summaries)), key=lambda i: (summaries[i].satisfied, summaries[i].smooth_robustness))
+    chosen = summaries[best]
+    final = evaluate(task, chosen.theta, backend=backend)
+    return TrainResult(
+        task=task, settings=settings, theta=chosen.theta, trajectory=np.asarray(final["trajectory"]),
+        robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
+        cost=float(final["cost"]), satisfied=bool(final["satisfied"]),
+        route=regions_visited(task, final["trajectory"]),
+        updates=sum(s.updates for s in summaries), rollouts=sum(s.rollouts for s in summaries),
+        wall_time_s=wall, best_restart=best, restarts=summaries,
+    )
+
+
+def _run_restart(
+    task: Task,
+    settings: TrainSettings,
+    cost_fn: CostFunction,
+    seed: int,
+    index: int,
+    checkpoint_dir: Path | None,
+    progress: bool,
+    backend: str,
+) -> RestartSummary:
+    pibb = PIBB(task.n_params, seed=seed, **settings.pibb_kwargs())
+    checkpoint = None
+    if checkpoint_dir is not None:
+        checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        checkpoint = checkpoint_dir / f"restart-{index}.npz"
+    result = pibb.optimize(
+        cost_fn,
+        max_updates=settings.max_updates,
+        max_rollouts=settings.max_rollouts,
+        converge_updates=settings.converge_updates,
+        patience=settings.patience,
+        min_improvement=DEFAULT_MIN_IMPROVEMENT,
+        checkpoint=checkpoint,
+        progress=progress,
+        description=f"{task.name} restart {index + 1}/{settings.restarts}",
+    )
+    curve = [float(c) for c in result.history.mean_cost]
+    first = _first_satisfied_update(task, result.history.mean_theta, backend)
+    final = evaluate(task, result.theta, backend=backend)
+    return RestartSummary(
+        seed=seed, theta=np.asarray(result.theta), cost=float(final["cost"]),
+        robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
+        satisfied=bool(final["satisfied"]), updates=int(result.updates), rollouts=int(result.rollouts),
+        wall_time_s=float(result.wall_time_s), first_satisfied_update=first, curve=curve,
+    )
+
+
+def _first_satisfied_update(task: Task, mean_thetas, backend: str) -> int | None:
+    """First update (1-based) whose mean trajectory satisfies the formula exactly.
+
+    Computed on the planned (kinematic) trajectory of each update's mean: for
+    the UR5e this is a cheap proxy; the final result is always re-measured on
+    the achieved path.
+    """
+    thetas = np.asarray(mean_thetas, dtype=float)
+    if thetas.size == 0:
+        return None
+    rho = np.atleast_1d(task.robustness(task.dmp.positions(thetas)))
+    hits = np.flatnonzero(rho > 0)
+    return int(hits[0]) + 1 if hits.size else None
+
+
+def save_result(result: TrainResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``result.json``, ``theta.npy``, ``learning_curve.png`` and ``trajectory.png``."""
+    from pibb_tl import plots
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"theta": out / "theta.npy", "result": out / "result.json"}
+    np.save(paths["theta"], result.theta)
+    paths["result"].write_text(json.dumps(result.summary(), indent=2, default=_json_default) + "\n")
+    curves = {f"restart {i + 1}" + (" (best)" if i == result.best_restart else ""): r.curve
+              for i, r in enumerate(result.restarts)}
+    paths["learning_curve"] = plots.plot_learning_curves(
+        curves, out / "learning_curve.png",
+        title=f"{result.task.name}: cost of the mean ({result.settings.cost_mode})",
+    )
+    paths["trajectory"] = plots.plot_trajectories(
+        result.task, result.trajectory, out / "trajectory.png",
+        title=f"{result.task.name}: robustness {result.robustness:+.4f} "
+        f"({'satisfied' if result.satisfied else 'NOT satisfied'})",
+    )
+    return paths
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
