@@ -1,0 +1,191 @@
+"""The ``pibb-tl`` command: train, evaluate and render tasks, list the built-ins.
+
+Exit codes (the same for every subcommand):
+
+* 0 -- the task is satisfied (exact robustness > 0), or the command succeeded;
+* 1 -- the task is not satisfied (within the training budget);
+* 2 -- bad input: unknown task, malformed task file, bad formula, missing or
+  malformed ``theta`` file. One line (plus the caret excerpt of a formula
+  error) on stderr, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+EXIT_SATISFIED = 0
+EXIT_NOT_SATISFIED = 1
+EXIT_BAD_INPUT = 2
+
+_DESCRIPTION = """\
+Temporal-logic guided motion primitives (PI^BB-TL).
+
+  pibb-tl tasks                                   list the built-in tasks
+  pibb-tl train TASK [--seed N] [--out DIR] [--video]
+  pibb-tl eval TASK --theta DIR/theta.npy
+  pibb-tl render TASK --theta DIR/theta.npy --out video.mp4
+
+TASK is a built-in name (see `pibb-tl tasks`) or a path to a task file (TOML).
+Exit codes: 0 satisfied, 1 not satisfied, 2 bad input.
+"""
+
+
+class _BadInput(Exception):
+    """A user error that the CLI reports in one line with exit code 2."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pibb-tl", description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sub.add_parser("tasks", help="list the built-in tasks")
+
+    train = sub.add_parser(
+        "train", help="learn DMP parameters for a task and write results, plots (and a video)",
+        description="Train TASK with PI^BB. Writes DIR/result.json, DIR/theta.npy, checkpoints, "
+        "DIR/learning_curve.png, DIR/trajectory.png and, with --video, DIR/video.mp4. "
+        "An interrupted run started again with the same arguments resumes from its checkpoints.",
+    )
+    train.add_argument("task", metavar="TASK", help="built-in task name or task file")
+    train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    train.add_argument("--out", type=Path, default=None, help="output folder (default runs/TASK-seedN)")
+    train.add_argument("--video", action="store_true", help="also render DIR/video.mp4 of the result")
+    train.add_argument(
+        "--method", choices=("reliable", "paper"), default="reliable",
+        help="reliable (default): margin cost and restarts, the route follows the weights; "
+        "paper: the paper's satisfy cost, one run, stop at the first satisfying mean",
+    )
+    train.add_argument("--restarts", type=int, default=None, help="independent PI^BB runs (reliable method)")
+    train.add_argument("--max-updates", type=int, default=None, help="update budget per restart")
+    train.add_argument("--max-rollouts", type=int, default=None, help="rollout budget per restart")
+    train.add_argument("--workers", type=int, default=0, help="environment worker processes (UR5e tasks)")
+    train.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    ev = sub.add_parser("eval", help="robustness of a saved result",
+                        description="Run THETA once on TASK and print its robustness as JSON.")
+    ev.add_argument("task", metavar="TASK")
+    ev.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
+
+    render = sub.add_parser("render", help="render a video of a saved result")
+    render.add_argument("task", metavar="TASK")
+    render.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
+    render.add_argument("--out", type=Path, default=Path("video.mp4"), help="mp4 to write (default video.mp4)")
+    render.add_argument("--preset", choices=("fast", "pretty"), default="fast", help="rendering quality")
+    return parser
+
+
+def _load_task(name: str):
+    from pibb_tl.task import load_task
+
+    return load_task(name)
+
+
+def _load_theta(path: Path, n_params: int) -> np.ndarray:
+    if not path.is_file():
+        raise _BadInput(f"--theta {path}: no such file")
+    try:
+        theta = np.load(path, allow_pickle=False)
+    except Exception as exc:  # numpy raises several types for a bad file
+        raise _BadInput(f"--theta {path}: not a .npy array ({exc})") from None
+    theta = np.asarray(theta, dtype=float).reshape(-1) if theta.ndim <= 1 else theta
+    if theta.shape != (n_params,):
+        raise _BadInput(f"--theta {path}: expected {n_params} parameters for this task, got shape {theta.shape}")
+    if not np.all(np.isfinite(theta)):
+        raise _BadInput(f"--theta {path}: contains NaN or inf")
+    return theta
+
+
+def _cmd_tasks(_: argparse.Namespace) -> int:
+    from pibb_tl.task import builtin_tasks
+
+    for name in builtin_tasks():
+        task = _load_task(name)
+        print(f"{name:18s} {task.robot:5s} {task.dimension}-D  {task.description or task.formula_text}")
+    return EXIT_SATISFIED
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pibb_tl.recording import record_video
+    from pibb_tl.training import save_result, train
+
+    task = _load_task(args.task)
+    out = args.out if args.out is not None else Path("runs") / f"{task.name}-seed{args.seed}"
+    result = train(
+        task, method=args.method, seed=args.seed, out_dir=out, workers=args.workers,
+        progress=not args.quiet, restarts=args.restarts, max_updates=args.max_updates,
+        max_rollouts=args.max_rollouts,
+    )
+    paths = save_result(result, out)
+    if args.video:
+        paths["video"] = record_video(task, result.theta, out / "video.mp4")
+    verdict = "satisfied" if result.satisfied else "NOT satisfied"
+    print(
+        f"{task.name}: {verdict}, robustness {result.robustness:+.4f} "
+        f"(smoothed {result.smooth_robustness:+.4f}), route {'-'.join(result.route) or '-'}, "
+        f"{result.updates} updates, {result.rollouts} rollouts, {result.wall_time_s:.2f} s"
+    )
+    for kind, path in paths.items():
+        print(f"  {kind:15s} {path}")
+    return EXIT_SATISFIED if result.satisfied else EXIT_NOT_SATISFIED
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from pibb_tl.training import evaluate, regions_visited
+
+    task = _load_task(args.task)
+    theta = _load_theta(args.theta, task.n_params)
+    info = evaluate(task, theta)
+    report = {
+        "task": task.name,
+        "satisfied": bool(info["satisfied"]),
+        "robustness": float(info["robustness"]),
+        "smooth_robustness": float(info["smooth_robustness"]),
+        "cost": float(info["cost"]),
+        "route": regions_visited(task, info["trajectory"]),
+    }
+    for key in ("tracking_error_max", "tracking_error_mean", "contacts", "ik_failures", "joint_limit_hits"):
+        if key in info:
+            report[key] = float(info[key])
+    print(json.dumps(report, indent=2))
+    return EXIT_SATISFIED if report["satisfied"] else EXIT_NOT_SATISFIED
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from pibb_tl.recording import record_video
+
+    task = _load_task(args.task)
+    theta = _load_theta(args.theta, task.n_params)
+    path = record_video(task, theta, args.out, render_preset=args.preset)
+    print(path)
+    return EXIT_SATISFIED
+
+
+_COMMANDS = {"tasks": _cmd_tasks, "train": _cmd_train, "eval": _cmd_eval, "render": _cmd_render}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``pibb-tl``; returns the exit code."""
+    args = _parser().parse_args(argv)
+    from pibb_tl.logic import FormulaSyntaxError
+    from pibb_tl.task import TaskFileError
+
+    try:
+        return _COMMANDS[args.command](args)
+    except (_BadInput, TaskFileError, FormulaSyntaxError) as exc:
+        print(f"pibb-tl {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"pibb-tl {args.command}: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
