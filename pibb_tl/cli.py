@@ -30,6 +30,7 @@ Temporal-logic guided motion primitives (PI^BB-TL).
   pibb-tl train TASK [--seed N] [--out DIR] [--video]
   pibb-tl eval TASK --theta DIR/theta.npy
   pibb-tl render TASK --theta DIR/theta.npy --out video.mp4
+  pibb-tl reproduce [--seeds 20] [--out docs/reproduction]
 
 TASK is a built-in name (see `pibb-tl tasks`) or a path to a task file (TOML).
 Exit codes: 0 satisfied, 1 not satisfied, 2 bad input.
@@ -79,6 +80,15 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
     render.add_argument("--out", type=Path, default=Path("video.mp4"), help="mp4 to write (default video.mp4)")
     render.add_argument("--preset", choices=("fast", "pretty"), default="fast", help="rendering quality")
+
+    rep = sub.add_parser("reproduce", help="reproduce the paper's 2-D cases over many seeds",
+                         description="Train case 1 (wTLTL and conventional cost) and both case 2 variants "
+                         "(paper and reliable method) with PI^BB and CMA-ES for seeds 0..N-1; write "
+                         "DIR/results.md, DIR/runs.json and the figures.")
+    rep.add_argument("--seeds", type=int, default=20, help="number of seeds (default 20)")
+    rep.add_argument("--out", type=Path, default=Path("docs/reproduction"), help="output folder")
+    rep.add_argument("--max-updates", type=int, default=200, help="update budget per run")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -168,7 +178,18 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return EXIT_SATISFIED
 
 
-_COMMANDS = {"tasks": _cmd_tasks, "train": _cmd_train, "eval": _cmd_eval, "render": _cmd_render}
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from pibb_tl.reproduction import reproduce
+
+    if args.seeds < 1:
+        raise _BadInput(f"--seeds must be at least 1, got {args.seeds}")
+    path = reproduce(args.seeds, args.out, max_updates=args.max_updates, progress=not args.quiet)
+    print(path.read_text())
+    return EXIT_SATISFIED
+
+
+_COMMANDS = {"tasks": _cmd_tasks, "train": _cmd_train, "eval": _cmd_eval, "render": _cmd_render,
+             "reproduce": _cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -391,6 +391,26 @@ def train(
     )
 
 
+def plateau_rule(patience: int | None, min_improvement: float) -> Callable[[PIBB], bool] | None:
+    """A PI^BB callback that stops once the mean's cost has stopped improving.
+
+    Stops when the best mean cost of the last ``patience`` updates is not
+    lower than the best before them by more than ``min_improvement``. It reads
+    only the optimizer's history, so a resumed run stops where an
+    uninterrupted one does.
+    """
+    if patience is None:
+        return None
+
+    def stop(pibb: PIBB) -> bool:
+        costs = pibb.history.mean_cost
+        if len(costs) <= patience:
+            return False
+        return min(costs[:-patience]) - min(costs[-patience:]) <= min_improvement
+
+    return stop
+
+
 def _run_restart(
     task: Task,
     settings: TrainSettings,
@@ -411,14 +431,12 @@ def _run_restart(
         max_updates=settings.max_updates,
         max_rollouts=settings.max_rollouts,
         converge_updates=settings.converge_updates,
-        patience=settings.patience,
-        min_improvement=DEFAULT_MIN_IMPROVEMENT,
         checkpoint=checkpoint,
         progress=progress,
-        description=f"{task.name} restart {index + 1}/{settings.restarts}",
+        callback=plateau_rule(settings.patience, DEFAULT_MIN_IMPROVEMENT),
     )
     curve = [float(c) for c in result.history.mean_cost]
-    first = _first_satisfied_update(task, result.history.mean_theta, backend)
+    first = _first_satisfied_update(task, result.history.mean)
     final = evaluate(task, result.theta, backend=backend)
     return RestartSummary(
         seed=seed, theta=np.asarray(result.theta), cost=float(final["cost"]),
@@ -428,7 +446,7 @@ def _run_restart(
     )
 
 
-def _first_satisfied_update(task: Task, mean_thetas, backend: str) -> int | None:
+def _first_satisfied_update(task: Task, mean_thetas) -> int | None:
     """First update (1-based) whose mean trajectory satisfies the formula exactly.
 
     Computed on the planned (kinematic) trajectory of each update's mean: for
