@@ -1,0 +1,70 @@
+"""Training: settings resolution, determinism, resuming, the reliable default's routes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pibb_tl.task import load_task
+from pibb_tl.training import plateau_rule, regions_visited, settings_for, train
+
+
+def test_settings_resolution_order():
+    task = load_task("case1")
+    reliable = settings_for(task)
+    assert (reliable.cost_mode, reliable.restarts, reliable.margin) == ("margin", 4, pytest.approx(0.1))
+    paper = settings_for(task, "paper")
+    assert (paper.cost_mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
+    # the task file's [pibb] table sits between the defaults and the overrides
+    assert reliable.max_updates == task.pibb["max_updates"]
+    assert settings_for(task, max_updates=7, restarts=None).max_updates == 7
+    with pytest.raises(ValueError, match="unknown training setting 'colour'"):
+        settings_for(task, colour=1)
+    with pytest.raises(ValueError, match="unknown training method"):
+        settings_for(task, "fast")
+
+
+def test_regions_visited_in_order_of_first_entry():
+    task = load_task("case1")
+    a, b = task.regions["A"].to_dict()["center"], task.regions["B"].to_dict()["center"]
+    Y = np.array([[0.0, 0.0], b, [0.5, 0.5], a, b, [1.0, 1.0]])
+    assert regions_visited(task, Y) == ["B", "A"]
+    assert regions_visited(task, Y[::-1]) == ["B", "A"][::-1] or regions_visited(task, Y[::-1])[0] == "B"
+    assert regions_visited(task, np.zeros((5, 2))) == []
+
+
+def test_plateau_rule_reads_only_the_history():
+    class Fake:
+        class history:
+            mean_cost = [5.0, 4.0, 3.0, 3.0, 3.0]
+
+    assert plateau_rule(None, 1e-4) is None
+    assert plateau_rule(2, 1e-4)(Fake) is True        # no gain in the last 2 updates
+    assert plateau_rule(3, 1e-4)(Fake) is False       # 4.0 -> 3.0 within the last 3
+
+
+def test_paper_method_solves_case1_and_is_deterministic():
+    first = train("case1", method="paper", seed=3, progress=False)
+    again = train("case1", method="paper", seed=3, progress=False)
+    assert first.satisfied and first.robustness > 0
+    assert first.route[:2] == ["A", "B"]
+    assert np.array_equal(first.theta, again.theta)
+    assert first.updates == again.updates
+
+
+def test_resuming_from_checkpoints_ends_where_the_run_ended(tmp_path):
+    first = train("case2-prefer-b", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
+    assert len(list((tmp_path / "checkpoints").glob("restart-*.npz"))) == 2
+    resumed = train("case2-prefer-b", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
+    assert np.array_equal(first.theta, resumed.theta)
+    assert first.updates == resumed.updates
+
+
+@pytest.mark.parametrize("variant, preferred", [("case2-prefer-a", "A"), ("case2-prefer-b", "B")])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reliable_default_follows_the_larger_weight(variant, preferred, seed):
+    # The CI-sized variant of the 20-seed measurement in docs/reproduction.
+    result = train(variant, seed=seed, progress=False)
+    assert result.satisfied, result.summary()
+    assert result.route[0] == preferred, result.route
+    assert result.route[-1] == "G"
