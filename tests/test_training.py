@@ -29,7 +29,7 @@ def test_regions_visited_in_order_of_first_entry():
     a, b = task.regions["A"].to_dict()["center"], task.regions["B"].to_dict()["center"]
     Y = np.array([[0.0, 0.0], b, [0.5, 0.5], a, b, [1.0, 1.0]])
     assert regions_visited(task, Y) == ["B", "A"]
-    assert regions_visited(task, Y[::-1]) == ["B", "A"][::-1] or regions_visited(task, Y[::-1])[0] == "B"
+    assert regions_visited(task, Y[[0, 3, 2, 1, 5]]) == ["A", "B"]
     assert regions_visited(task, np.zeros((5, 2))) == []
 
 
