@@ -1,0 +1,524 @@
+"""Damped-least-squares Cartesian tracker for the UR5e (SPEC section 8).
+
+The tracker turns a planned end-effector path (one Cartesian point per control
+step, metres, world frame) into motion of the simulated arm:
+
+1. **Inverse kinematics** (on a private :class:`mujoco.MjData`, so the physics
+   state is never disturbed).  For every target point the 6-D error (position
+   error in metres, orientation error as a rotation vector in radians) between
+   the target pose and the ``attachment_site`` is driven to zero by damped least
+   squares on :func:`mujoco.mj_jacSite`::
+
+       dq = J^T (J J^T + damping^2 I)^-1 e          (6 arm joints, 6x6)
+
+   The orientation is held fixed (``orientation``, default: tool z axis pointing
+   straight down, ``-world z``, tool x axis along world x, i.e. the rotation
+   ``diag(1, -1, -1)``, the UR5e's ``home`` keyframe orientation).  Each solve is
+   warm-started from the previous solution; the first point of a path is solved
+   from the ``home`` keyframe.  Joint limits (``model.jnt_range``) are enforced
+   by clipping after every iteration; a final solution that sits on a limit
+   counts as a *joint-limit hit*.  A target the solver cannot reach within
+   ``unreachable_tol`` after ``max_iters`` iterations counts as an *IK failure*,
+   sets ``unreachable`` and the best (closest) solution is used: nothing raises.
+
+2. **Control** (at the task's control rate ``control_dt``; ``n_substeps =
+   control_dt / model.opt.timestep`` physics steps in between).  The UR5e's
+   actuators are position servos ``force = kp (ctrl - q) - kv qdot``.  To make
+   them track a moving reference the tracker sends::
+
+       ctrl = q_ref + (kv / kp) qdot_ref + (qfrc_bias + M qddot_ref) / kp
+
+   i.e. velocity feedforward, gravity/Coriolis compensation and inertial
+   feedforward (``M`` from the physics state, :func:`mujoco.mj_mulM`).  The joint
+   reference between two control steps is the straight line between their IK
+   solutions, sampled at every physics sub-step; ``qdot_ref``/``qddot_ref`` are
+   central finite differences of the IK solutions.
+
+**Initial configuration** (documented behaviour): :meth:`CartesianTracker.track`
+solves the IK of the first point starting from the ``home`` keyframe (or the
+model's ``qpos0`` when there is no such keyframe), puts the arm there *at rest*
+(``qvel = 0``, controls holding it against gravity) and then runs the path.  A
+run therefore never depends on the previous one.
+
+The achieved path is the ``attachment_site`` position at every control step,
+including the first, ``(T, 3)`` like the plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = ["ARM_JOINTS", "ARM_ACTUATORS", "CartesianTracker", "TrackingResult"]
+
+#: The UR5e's arm joints, base to wrist (the columns of every joint array here).
+ARM_JOINTS: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+#: The position-servo actuators driving :data:`ARM_JOINTS` (same order).
+ARM_ACTUATORS: tuple[str, ...] = (
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
+)
+
+#: Tool pointing down: tool x = world x, tool y = -world y, tool z = -world z.
+DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+class TrackingResult(NamedTuple):
+    """What one :meth:`CartesianTracker.track` call did (lengths in metres)."""
+
+    ee_positions: np.ndarray
+    """(T, 3) achieved ``attachment_site`` positions, one per control step."""
+    planned: np.ndarray
+    """(T, 3) the target points that were tracked."""
+    joint_targets: np.ndarray
+    """(T, 6) IK solutions (rad), :data:`ARM_JOINTS` order."""
+    joint_positions: np.ndarray
+    """(T, 6) achieved joint positions (rad) at the control steps."""
+    tracking_errors: np.ndarray
+    """(T,) ``|achieved - planned|`` per control step (m)."""
+    tracking_error_max: float
+    """max of :attr:`tracking_errors` (m)."""
+    tracking_error_mean: float
+    """mean of :attr:`tracking_errors` (m)."""
+    ik_error_max: float
+    """largest remaining IK position error over the path (m)."""
+    joint_limit_hits: int
+    """control steps whose IK solution had to be clipped to a joint limit."""
+    ik_failures: int
+    """control steps whose target the IK could not reach (``unreachable_tol``)."""
+    contacts: int
+    """arm-obstacle contacts summed over the control steps (geoms ``obstacle/*``)."""
+    unreachable: bool
+    """True when any target was out of reach (``ik_failures > 0``)."""
+
+
+class CartesianTracker:
+    """Track Cartesian end-effector paths with the UR5e's position servos.
+
+    Args:
+        model: the MuJoCo model (must contain :data:`ARM_JOINTS`, their position
+            actuators :data:`ARM_ACTUATORS` and the site ``site``).
+        data: the physics :class:`mujoco.MjData` that :meth:`track` steps.
+        site: the end-effector site whose position follows the targets.
+        control_dt: seconds between two target points (the task's ``dt``); must
+            be a multiple of ``model.opt.timestep``.
+        damping: DLS damping ``lambda`` (the matrix is ``J J^T + lambda^2 I``).
+        max_iters: IK iterations per target point at most (the first point of a
+            path, solved from the home pose, gets ``10 * max_iters``).
+        tol: IK convergence tolerance on the position error (m); the rotation
+            error tolerance is ``tol`` rad as well.
+        coarse_tol: along a path, a warm-start error (m or rad) up to which one
+            DLS step is taken without iterating (verified afterwards, see
+            :meth:`plan`).
+        unreachable_tol: remaining IK position error (m) above which a target
+            counts as unreachable.
+        max_step: largest joint step (rad, infinity norm) of one IK iteration.
+        orientation: (3, 3) rotation matrix the site is held at (default
+            :data:`DOWN`, tool z axis pointing down).
+        home_key: the keyframe the first IK of a path starts from.
+        feedforward: add velocity, gravity and inertial feedforward to the servo
+            targets (False: plain position targets, for comparison only).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        *,
+        site: str = "attachment_site",
+        control_dt: float = 0.01,
+        damping: float = 1e-3,
+        max_iters: int = 20,
+        tol: float = 1e-6,
+        coarse_tol: float = 1e-4,
+        unreachable_tol: float = 1e-3,
+        max_step: float = 0.3,
+        orientation: np.ndarray | None = None,
+        home_key: str = "home",
+        joints: Sequence[str] = ARM_JOINTS,
+        actuators: Sequence[str] = ARM_ACTUATORS,
+        feedforward: bool = True,
+    ) -> None:
+        self.model = model
+        self.data = data
+        self.site = site
+        self.site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        if self.site_id < 0:
+            raise ValueError(f"the model has no site {site!r}")
+        jids = []
+        for name in joints:
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise ValueError(f"the model has no joint {name!r}")
+            if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"joint {name!r} is not a hinge joint")
+            jids.append(j)
+        self.joint_ids = np.array(jids)
+        self.qadr = model.jnt_qposadr[self.joint_ids].copy()
+        self.vadr = model.jnt_dofadr[self.joint_ids].copy()
+        aids = []
+        for name in actuators:
+            a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+            if a < 0:
+                raise ValueError(f"the model has no actuator {name!r}")
+            aids.append(a)
+        self.actuator_ids = np.array(aids)
+        self.kp = model.actuator_gainprm[self.actuator_ids, 0].copy()
+        self.kv = -model.actuator_biasprm[self.actuator_ids, 2].copy()
+        if np.any(self.kp <= 0):
+            raise ValueError("the arm actuators must be position servos with kp > 0")
+        self.n = len(jids)
+
+        limited = model.jnt_limited[self.joint_ids].astype(bool)
+        rng = model.jnt_range[self.joint_ids]
+        self.q_low = np.where(limited, rng[:, 0], -np.inf)
+        self.q_high = np.where(limited, rng[:, 1], np.inf)
+
+        steps = control_dt / model.opt.timestep
+        self.n_substeps = max(1, int(round(steps)))
+        if abs(steps - self.n_substeps) > 1e-6 * max(1.0, steps):
+            raise ValueError(
+                f"control_dt={control_dt} s is not a multiple of the physics "
+                f"timestep {model.opt.timestep} s"
+            )
+        self.control_dt = float(control_dt)
+        self.damping = float(damping)
+        self.max_iters = int(max_iters)
+        self.tol = float(tol)
+        self.coarse_tol = float(coarse_tol)
+        self.unreachable_tol = float(unreachable_tol)
+        self.max_step = float(max_step)
+        self.feedforward = bool(feedforward)
+
+        R = DOWN if orientation is None else np.asarray(orientation, dtype=float)
+        if R.shape != (3, 3):
+            raise ValueError("orientation must be a (3, 3) rotation matrix")
+        self.orientation = R.copy()
+        self._quat_des = np.zeros(4)
+        mujoco.mju_mat2Quat(self._quat_des, R.reshape(9))
+
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, home_key)
+        self.q_home = (
+            model.key_qpos[key, self.qadr].copy() if key >= 0 else model.qpos0[self.qadr].copy()
+        )
+
+        # obstacle geoms, and geoms of the arm (bodies that move: not welded to the world)
+        is_obst = np.zeros(model.ngeom, dtype=bool)
+        for g in range(model.ngeom):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            is_obst[g] = name.startswith("obstacle/")
+        self._is_obstacle = is_obst
+        self._is_arm = (model.body_weldid[model.geom_bodyid] != 0) & ~is_obst
+        self._has_obstacles = bool(is_obst.any())
+
+        # private IK data and preallocated buffers
+        self._ik = mujoco.MjData(model)
+        self._ik_xpos = self._ik.site_xpos[self.site_id]
+        self._ik_xmat = self._ik.site_xmat[self.site_id]
+        q0 = int(self.qadr[0])
+        contiguous_q = bool(np.array_equal(self.qadr, np.arange(q0, q0 + self.n)))
+        self._ik_q = self._ik.qpos[q0 : q0 + self.n] if contiguous_q else None
+        self._Jfull = np.zeros((6, model.nv))
+        self._jacp = self._Jfull[:3]
+        self._jacr = self._Jfull[3:]
+        self._J_view = bool(model.nv == self.n and np.array_equal(self.vadr, np.arange(self.n)))
+        self._J = np.zeros((6, self.n))
+        self._e = np.zeros(6)
+        self._e_pos = self._e[:3]
+        self._e_rot = self._e[3:]
+        self._H = np.zeros((6, 6))
+        self._x = np.zeros(6)
+        self._quat = np.zeros(4)
+        self._quat_err = np.zeros(4)
+        self._lam2I = (self.damping**2) * np.eye(6)
+        self._vec = np.zeros(model.nv)
+        self._res = np.zeros(model.nv)
+        self._q_warm: np.ndarray | None = None
+        self.reset()
+
+    # ------------------------------------------------------------------ IK
+    def reset(self) -> None:
+        """Forget the warm start (the next solve starts from the home pose)."""
+        self._q_warm = None
+        self._ik.qpos[:] = self.model.qpos0
+        self._ik.qpos[self.qadr] = self.q_home
+
+    def _error(self, target: np.ndarray) -> float:
+        """FK at the IK data's qpos; fills ``self._e`` and returns |position error|."""
+        mujoco.mj_kinematics(self.model, self._ik)
+        e = self._e
+        np.subtract(target, self._ik_xpos, out=self._e_pos)
+        mujoco.mju_mat2Quat(self._quat, self._ik_xmat)
+        mujoco.mju_negQuat(self._quat, self._quat)
+        mujoco.mju_mulQuat(self._quat_err, self._quat_des, self._quat)
+        mujoco.mju_quat2Vel(self._e_rot, self._quat_err, 1.0)
+        return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+
+    def _set_q(self, q: np.ndarray) -> None:
+        if self._ik_q is not None:
+            self._ik_q[:] = q
+        else:
+            self._ik.qpos[self.qadr] = q
+
+    def _jac_step(self) -> np.ndarray:
+        """The DLS step for the current error ``self._e`` at the IK data's qpos."""
+        m, d = self.model, self._ik
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self.site_id)
+        if self._J_view:
+            J = self._Jfull
+        else:
+            J = self._J
+            J[:] = self._Jfull[:, self.vadr]
+        np.matmul(J, J.T, out=self._H)
+        self._H += self._lam2I
+        mujoco.mju_cholFactor(self._H, 0.0)
+        mujoco.mju_cholSolve(self._x, self._H, self._e)
+        dq = J.T @ self._x
+        amax = float(np.abs(dq).max())
+        if amax > self.max_step:
+            dq *= self.max_step / amax
+        return dq
+
+    def _solve(self, target: np.ndarray, q0: np.ndarray, max_iters: int) -> tuple[np.ndarray, float, bool]:
+        """Iterative DLS from ``q0``; returns (q, position error, clipped at a limit)."""
+        q = np.array(q0, dtype=float)
+        self._set_q(q)
+        err = self._error(target)
+        rerr = float(np.abs(self._e_rot).max())
+        best_q = q.copy()
+        best_err = err
+        it = 0
+        while (err > self.tol or rerr > self.tol) and it < max_iters:
+            q += self._jac_step()
+            np.clip(q, self.q_low, self.q_high, out=q)
+            self._set_q(q)
+            err = self._error(target)
+            rerr = float(np.abs(self._e_rot).max())
+            it += 1
+            if err < best_err:
+                best_err = err
+                best_q[:] = q
+        if err > best_err:  # wandered away from a better point: keep the better one
+            q, err = best_q, best_err
+        hit = bool(np.any(q <= self.q_low) or np.any(q >= self.q_high))
+        return q, err, hit
+
+    def solve_ik(self, target: np.ndarray, q_init: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:
+        """Joint angles (rad) putting the site at ``target`` (3,) pointing down.
+
+        Warm-started from the previous :meth:`solve_ik` solution (``q_init``
+        overrides; after :meth:`reset` the home pose).  Returns ``(q (6,),
+        remaining position error in m, converged)``; ``converged`` is False
+        when the error stays above ``unreachable_tol``.  Never raises for
+        unreachable targets.
+        """
+        target = np.asarray(target, dtype=float).reshape(3)
+        if q_init is not None:
+            q0 = np.asarray(q_init, dtype=float).reshape(self.n)
+            iters = 10 * self.max_iters
+        elif self._q_warm is not None:
+            q0 = self._q_warm
+            iters = self.max_iters
+        else:
+            q0 = self.q_home
+            iters = 10 * self.max_iters
+        q, err, _ = self._solve(target, q0, iters)
+        self._q_warm = q
+        return q, err, err <= self.unreachable_tol
+
+    def site_position(self, q: np.ndarray) -> np.ndarray:
+        """Forward kinematics: the site position (3,) at arm joints ``q``."""
+        self._ik.qpos[self.qadr] = q
+        mujoco.mj_kinematics(self.model, self._ik)
+        return self._ik.site_xpos[self.site_id].copy()
+
+    def site_rotation(self, q: np.ndarray) -> np.ndarray:
+        """Forward kinematics: the site rotation matrix (3, 3) at ``q``."""
+        self._ik.qpos[self.qadr] = q
+        mujoco.mj_kinematics(self.model, self._ik)
+        return self._ik.site_xmat[self.site_id].reshape(3, 3).copy()
+
+    def _newton(self, target: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """One DLS step from ``q``: (new q, |pos err| and max |rot err| before the step)."""
+        self._set_q(q)
+        err = self._error(target)
+        rerr = float(np.abs(self._e_rot).max())
+        q = q + self._jac_step()
+        np.clip(q, self.q_low, self.q_high, out=q)
+        return q, err, rerr
+
+    def plan(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int, float]:
+        """IK of a whole path ``points`` (T, 3).
+
+        Returns ``(Q (T, 6) rad, remaining position errors (T,) m, joint-limit
+        hits, IK failures, max remaining error)``.  The first point is solved
+        from the home pose; every later one starts from the linear
+        extrapolation ``2 q[t-1] - q[t-2]`` of the previous solutions, which
+        is within micrometres of the answer for a smooth path, takes one DLS
+        step there, and the whole path is verified by forward kinematics
+        afterwards: points whose residual exceeds ``tol`` (or whose first error
+        was larger than ``coarse_tol``) get the full iterative solve.
+        """
+        T = points.shape[0]
+        n = self.n
+        Q = np.empty((T, n))
+        errs = np.zeros(T)
+        if T == 0:
+            return Q, errs, 0, 0, 0.0
+        coarse = self.coarse_tol
+        q, e0, _ = self._solve(points[0], self.q_home, 10 * self.max_iters)
+        Q[0] = q
+        prev = q
+        for t in range(1, T):
+            guess = q + (q - prev) if t > 1 else q
+            np.clip(guess, self.q_low, self.q_high, out=guess)
+            prev = q
+            q, err, rerr = self._newton(points[t], guess)
+            if err > coarse or rerr > coarse:
+                q, _, _ = self._solve(points[t], guess, self.max_iters)
+            Q[t] = q
+        # verify by forward kinematics; re-solve what did not converge
+        d, sid, qadr = self._ik, self.site_id, self.qadr
+        pos = np.empty((T, 3))
+        zax = np.empty((T, 3))
+        for t in range(T):
+            d.qpos[qadr] = Q[t]
+            mujoco.mj_kinematics(self.model, d)
+            pos[t] = d.site_xpos[sid]
+            zax[t] = d.site_xmat[sid, 2::3]
+        errs = np.linalg.norm(points - pos, axis=1)
+        rot = np.linalg.norm(zax - self.orientation[:, 2], axis=1)
+        for t in np.flatnonzero((errs > self.tol) | (rot > self.tol)):
+            q, errs[t], _ = self._solve(points[t], Q[t], self.max_iters)
+            Q[t] = q
+        hits = int(np.count_nonzero(np.any((Q <= self.q_low) | (Q >= self.q_high), axis=1)))
+        self._q_warm = Q[-1].copy()
+        failures = int(np.count_nonzero(errs > self.unreachable_tol))
+        return Q, errs, hits, failures, float(errs.max())
+
+    # ------------------------------------------------------------ tracking
+    def _count_contacts(self) -> int:
+        d = self.data
+        if not self._has_obstacles or d.ncon == 0:
+            return 0
+        g = d.contact.geom[: d.ncon]
+        g1, g2 = g[:, 0], g[:, 1]
+        io, ia = self._is_obstacle, self._is_arm
+        return int(np.count_nonzero((io[g1] & ia[g2]) | (io[g2] & ia[g1])))
+
+    def track(
+        self,
+        points: np.ndarray,
+        callback: Callable[[int, mujoco.MjData], None] | None = None,
+    ) -> TrackingResult:
+        """Run the arm along ``points`` (T, 3) (m, world frame), one per control step.
+
+        The physics ``data`` is reset (arm at rest at the IK of ``points[0]``,
+        other state from ``model.qpos0``), then advanced ``T - 1`` control
+        steps.  ``callback(t, data)``, if given, is called at every control step
+        ``t = 0..T-1`` after the site position has been recorded (for
+        rendering).  Raises ValueError only for a malformed ``points`` array.
+        """
+        P = np.asarray(points, dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1:
+            raise ValueError(f"points must have shape (T, 3), got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise ValueError("points contain NaN or inf")
+        m, d = self.model, self.data
+        T = P.shape[0]
+        Q, ik_errs, hits, failures, ik_max = self.plan(P)
+
+        dt = self.control_dt
+        if T > 1:
+            Qd = np.gradient(Q, dt, axis=0)
+            Qd[0] = 0.0
+            Qd[-1] = 0.0
+            Qdd = np.gradient(Qd, dt, axis=0)
+        else:
+            Qd = np.zeros_like(Q)
+            Qdd = np.zeros_like(Q)
+
+        # kinematic part of the servo targets at the end of every sub-step:
+        # straight-line joint reference between control steps (+ kv/kp qdot)
+        n = self.n_substeps
+        kp, kvkp = self.kp, self.kv / self.kp
+        ff = self.feedforward
+        frac = ((np.arange(n) + 1.0) / n)[None, :, None]
+        ref = Q[:-1, None, :] + frac * (Q[1:] - Q[:-1])[:, None, :]
+        if ff:
+            ref += kvkp * (Qd[:-1, None, :] + frac * (Qd[1:] - Qd[:-1])[:, None, :])
+            qdd_mid = 0.5 * (Qdd[:-1] + Qdd[1:])
+
+        # initial state: at rest at the first IK solution
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.qadr] = Q[0]
+        mujoco.mj_forward(m, d)
+        act = self.actuator_ids
+        contiguous = bool(np.array_equal(act, np.arange(act[0], act[0] + self.n)))
+        ctrl = d.ctrl[act[0] : act[0] + self.n] if contiguous else np.empty(self.n)
+        ctrl[:] = Q[0] + (d.qfrc_bias[self.vadr] / kp if ff else 0.0)
+        if not contiguous:
+            d.ctrl[act] = ctrl
+
+        ee = np.empty((T, 3))
+        qs = np.empty((T, self.n))
+        contacts = 0
+        sid = self.site_id
+        vadr, qadr = self.vadr, self.qadr
+        vec, res = self._vec, self._res
+        u = np.zeros(self.n)
+        step = mujoco.mj_step
+        for t in range(T):
+            ee[t] = d.site_xpos[sid]
+            qs[t] = d.qpos[qadr]
+            if d.ncon:
+                contacts += self._count_contacts()
+            if callback is not None:
+                callback(t, d)
+            if t == T - 1:
+                break
+            if ff:
+                # dynamic feedforward for the interval: bias (gravity, Coriolis) + M qdd
+                vec[vadr] = qdd_mid[t]
+                mujoco.mj_mulM(m, d, res, vec)
+                np.add(d.qfrc_bias[vadr], res[vadr], out=u)
+                u /= kp
+            rt = ref[t]
+            for j in range(n):
+                np.add(rt[j], u, out=ctrl)
+                if not contiguous:
+                    d.ctrl[act] = ctrl
+                step(m, d)
+            mujoco.mj_kinematics(m, d)
+        errors = np.linalg.norm(ee - P, axis=1)
+        return TrackingResult(
+            ee_positions=ee,
+            planned=P.copy(),
+            joint_targets=Q,
+            joint_positions=qs,
+            tracking_errors=errors,
+            tracking_error_max=float(errors.max()),
+            tracking_error_mean=float(errors.mean()),
+            ik_error_max=ik_max,
+            joint_limit_hits=int(hits),
+            ik_failures=failures,
+            contacts=contacts,
+            unreachable=failures > 0,
+        )
