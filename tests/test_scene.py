@@ -1,0 +1,218 @@
+"""Tests for `pibb_tl.envs.scene`: the base scene and task composition."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+
+from pibb_tl.envs import scene
+
+
+@dataclass(frozen=True)
+class DuckRegion:
+    """Stands in for pibb_tl.regions: only to_dict() is used by the scene."""
+
+    fields: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.fields)
+
+
+@dataclass
+class DuckTask:
+    """The duck type build_spec needs (the real Task matches it)."""
+
+    regions: dict[str, DuckRegion]
+    obstacles: tuple[str, ...] = ()
+    human_workspace: DuckRegion | None = None
+    dimension: int = 2
+    plane_height: float = 0.2
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def planar_task() -> DuckTask:
+    return DuckTask(
+        regions={
+            "A": DuckRegion({"shape": "sphere", "center": [0.35, 0.25], "radius": 0.06}),
+            "B": DuckRegion({"shape": "box", "center": [0.5, -0.3], "half_size": [0.05, 0.07]}),
+            "G": DuckRegion({"shape": "cylinder", "center": [0.7, 0.0], "radius": 0.05, "half_height": 0.1}),
+            "O": DuckRegion({"shape": "sphere", "center": [0.5, 0.0], "radius": 0.08}),
+            "W": DuckRegion({"shape": "box", "center": [0.3, -0.1], "half_size": [0.03, 0.04]}),
+        },
+        obstacles=("O", "W"),
+        human_workspace=DuckRegion({"shape": "box", "center": [0.4, 0.3], "half_size": [0.2, 0.15]}),
+        dimension=2,
+        plane_height=0.2,
+    )
+
+
+def spatial_task() -> DuckTask:
+    return DuckTask(
+        regions={
+            "A": DuckRegion({"shape": "sphere", "center": [0.4, 0.2, 0.3], "radius": 0.05}),
+            "O": DuckRegion({"shape": "box", "center": [0.5, 0.0, 0.2], "half_size": [0.05, 0.06, 0.07]}),
+            "C": DuckRegion(
+                {"shape": "cylinder", "center": [0.4, -0.2, 0.25], "radius": 0.04, "half_height": 0.03}
+            ),
+        },
+        obstacles=("O",),
+        dimension=3,
+    )
+
+
+@pytest.fixture(scope="module")
+def bare() -> mujoco.MjModel:
+    return scene.build_model()
+
+
+@pytest.fixture(scope="module")
+def planar() -> mujoco.MjModel:
+    return scene.build_model(planar_task())
+
+
+def test_bare_scene(bare: mujoco.MjModel) -> None:
+    bare.camera(scene.CAMERA)
+    bare.site(scene.EE_SITE)
+    bare.key("home")
+    data = mujoco.MjData(bare)
+    mujoco.mj_forward(bare, data)
+    # Table top at z = 0, robot base at the world origin.
+    top = bare.geom("table_top")
+    assert data.geom("table_top").xpos[2] + top.size[2] == pytest.approx(0.0, abs=1e-9)
+    assert np.allclose(data.body("base").xpos, 0.0)
+    assert bare.nlight >= 1
+
+
+def test_camera_frames_workspace(bare: mujoco.MjModel) -> None:
+    """Every corner of the task area x 0.1..0.8, y -0.5..0.5 (z 0..0.3) is in view."""
+    data = mujoco.MjData(bare)
+    mujoco.mj_forward(bare, data)
+    cam = data.camera(scene.CAMERA)
+    rot = cam.xmat.reshape(3, 3)
+    half_fovy = np.radians(bare.camera(scene.CAMERA).fovy[0]) / 2
+    aspect = 640 / 480
+    for x in (0.1, 0.8):
+        for y in (-0.5, 0.5):
+            for z in (0.0, 0.3):
+                local = rot.T @ (np.array([x, y, z]) - cam.xpos)
+                assert local[2] < 0, "point behind the camera"
+                depth = -local[2]
+                assert abs(local[1]) / depth < np.tan(half_fovy), (x, y, z)
+                assert abs(local[0]) / depth < np.tan(half_fovy) * aspect, (x, y, z)
+
+
+def test_names_and_collision(planar: mujoco.MjModel) -> None:
+    for name in ("A", "B", "G"):
+        geom = planar.geom(scene.region_name(name))
+        assert geom.contype[0] == 0 and geom.conaffinity[0] == 0
+        assert geom.group[0] == scene.REGION_GROUP
+        assert geom.rgba[3] < 1.0, "regions are translucent"
+    for name in ("O", "W"):
+        geom = planar.geom(scene.OBSTACLE_PREFIX + name)
+        assert geom.contype[0] != 0 and geom.conaffinity[0] != 0
+        with pytest.raises(KeyError):
+            planar.geom(scene.region_name(name))
+    workspace = planar.geom(scene.HUMAN_WORKSPACE)
+    assert workspace.contype[0] == 0 and workspace.conaffinity[0] == 0
+    colours = {tuple(planar.geom(scene.region_name(n)).rgba) for n in ("A", "B", "G")}
+    assert len(colours) == 3, "each region has its own colour"
+
+
+def test_planar_positions(planar: mujoco.MjModel) -> None:
+    task = planar_task()
+    data = mujoco.MjData(planar)
+    mujoco.mj_forward(planar, data)
+    for name in ("A", "B", "G"):
+        fields = task.regions[name].to_dict()
+        pos = data.geom(scene.region_name(name)).xpos
+        np.testing.assert_allclose(pos[:2], fields["center"])
+        assert pos[2] == pytest.approx(task.plane_height)
+    np.testing.assert_allclose(planar.geom(scene.region_name("A")).size[0], 0.06)
+    np.testing.assert_allclose(planar.geom(scene.region_name("B")).size[:2], [0.05, 0.07])
+    # Obstacles stand on the table and reach 0.15 m above the plane.
+    for name in ("O", "W"):
+        geom = planar.geom(scene.OBSTACLE_PREFIX + name)
+        pos = data.geom(scene.OBSTACLE_PREFIX + name).xpos
+        np.testing.assert_allclose(pos[:2], task.regions[name].to_dict()["center"])
+        half = geom.size[2] if name == "W" else geom.size[1]
+        assert pos[2] - half == pytest.approx(0.0, abs=1e-12)
+        assert pos[2] + half == pytest.approx(task.plane_height + scene.OBSTACLE_CLEARANCE)
+    ws = data.geom(scene.HUMAN_WORKSPACE).xpos
+    np.testing.assert_allclose(ws[:2], [0.4, 0.3])
+    assert 0.0 < ws[2] < 0.005
+
+
+def test_obstacle_blocks_the_arm(planar: mujoco.MjModel) -> None:
+    """A collision geom of the arm placed in the obstacle makes a contact."""
+    data = mujoco.MjData(planar)
+    obstacle = planar.geom(scene.OBSTACLE_PREFIX + "O").id
+    mujoco.mj_forward(planar, data)
+    assert not any(obstacle in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
+    # Put the (free-floating in spec terms) obstacle at the flange instead.
+    spec = scene.build_spec(planar_task())
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("ready").id)
+    mujoco.mj_forward(model, data)
+    flange = data.site(scene.EE_SITE).xpos.copy()
+    spec.geom(scene.OBSTACLE_PREFIX + "O").pos = [flange[0], flange[1], 0.15]
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("ready").id)
+    mujoco.mj_forward(model, data)
+    obstacle = model.geom(scene.OBSTACLE_PREFIX + "O").id
+    assert any(obstacle in (c.geom1, c.geom2) for c in data.contact[: data.ncon])
+
+
+def test_spatial_task() -> None:
+    task = spatial_task()
+    model = scene.build_model(task)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    a = model.geom(scene.region_name("A"))
+    assert int(a.type[0]) == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+    np.testing.assert_allclose(data.geom(scene.region_name("A")).xpos, [0.4, 0.2, 0.3])
+    c = model.geom(scene.region_name("C"))
+    assert int(c.type[0]) == int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+    np.testing.assert_allclose(c.size[:2], [0.04, 0.03])
+    o = model.geom(scene.OBSTACLE_PREFIX + "O")
+    assert int(o.type[0]) == int(mujoco.mjtGeom.mjGEOM_BOX)
+    np.testing.assert_allclose(o.size, [0.05, 0.06, 0.07])
+    np.testing.assert_allclose(data.geom(scene.OBSTACLE_PREFIX + "O").xpos, [0.5, 0.0, 0.2])
+    assert o.contype[0] and o.conaffinity[0]
+
+
+def test_builds_are_independent() -> None:
+    first = scene.build_spec(planar_task())
+    second = scene.build_spec()
+    assert first.geom(scene.region_name("A")) is not None
+    assert second.geom(scene.region_name("A")) is None
+    assert scene.build_model().ngeom == second.compile().ngeom
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"dimension": 4}, "dimension"),
+        ({"plane_height": float("nan")}, "plane_height"),
+        ({"plane_height": -0.1}, "table"),
+        ({"obstacles": ("Z",)}, "'Z'"),
+        ({"regions": {"A": DuckRegion({"shape": "cone", "center": [0, 0], "radius": 1})}}, "shape"),
+        ({"regions": {"A": DuckRegion({"shape": "sphere", "center": [0, 0, 0], "radius": 1})}}, "center"),
+        ({"regions": {"A": DuckRegion({"shape": "sphere", "center": [0, 0], "radius": -1})}}, "radius"),
+        ({"regions": {"A": DuckRegion({"shape": "box", "center": [0, 0], "half_size": [1]})}}, "half_size"),
+        ({"regions": {"A": DuckRegion({"shape": "cylinder", "center": [0, 0], "radius": 1})}}, "half_height"),
+    ],
+)
+def test_bad_tasks(change: dict[str, Any], message: str) -> None:
+    task = planar_task()
+    if "regions" in change:
+        task.obstacles = ()
+    for key, value in change.items():
+        setattr(task, key, value)
+    with pytest.raises(ValueError, match=message):
+        scene.build_spec(task)
