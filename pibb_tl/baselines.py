@@ -1,0 +1,337 @@
+r"""Baselines: the conventional cost (Stulp 2012) and CMA-ES (pycma), SPEC section 7.
+
+``conventional_cost`` is the hand-designed cost the paper compares the wTLTL
+cost with (paper eq. 7):
+
+.. math::
+
+    \bar J = -c_1 J_O + c_2 J_G, \qquad
+    J_O = \sum_t \sum_i \min(0, d_{O_i}(t))\, \Delta t, \qquad
+    J_G = \sum_j \min_t \max(0, d_{G_j}(t))
+
+with ``d`` the signed distance to a region's surface (negative inside): the
+obstacle term integrates penetration depth over time (``J_O <= 0``), the
+target term adds each target's closest approach (0 once it is entered). It
+knows nothing of the order in which targets are visited.
+
+``optimize_cmaes`` runs CMA-ES (Hansen 2001) from the optional ``cma``
+package on the same batch cost function as :class:`pibb_tl.pibb.PIBB` and
+returns the same :class:`pibb_tl.pibb.PIBBResult`.
+
+References
+----------
+.. [1] Stulp, F., Buchli, J., Ellmer, A., Mistry, M., Theodorou, E., Schaal, S.
+   (2012). Model-free reinforcement learning of impedance control in
+   stochastic environments. IEEE Trans. Autonomous Mental Development 4(4).
+.. [2] Hansen, N., Ostermeier, A. (2001). Completely derandomized
+   self-adaptation in evolution strategies. Evolutionary Computation 9(2).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Mapping
+from typing import Any, Callable, Iterable, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pibb_tl.pibb import PIBBHistory, PIBBResult, _trailing_below
+
+__all__ = ["conventional_cost", "optimize_cmaes", "SignedDistance"]
+
+ERR_Y_SHAPE = "Y must have shape (T, D) or (M, T, D) with finite entries; got shape {shape}"
+ERR_Y_FINITE = "Y must be finite (no NaN or inf)"
+ERR_DT = "dt must be a positive number of seconds; got {dt!r}"
+ERR_SD_SHAPE = "{kind} {index}: signed_distance returned shape {shape} for points of shape {points}; expected {expected}"
+ERR_NO_CMA = "optimize_cmaes needs the optional dependency pycma: pip install pibb-tl[cmaes]"
+ERR_INT = "{name} must be an integer >= {low}; got {value!r}"
+ERR_POSITIVE = "{name} must be a positive finite number; got {value!r}"
+ERR_X0 = "theta_init must have shape ({n},) and be finite; got shape {shape}"
+ERR_COST = "cost_fn returned {what} at generation {update}: {detail}"
+ERR_TOL = "tol must be a number (not NaN); got {value!r}"
+
+# pycma treats seed 0 (and None) as "seed from the clock"; shift ours by one.
+_CMA_SEED_OFFSET = 1
+
+
+class SignedDistance(Protocol):
+    """Anything with ``signed_distance(P)``: ``(..., D) -> (...)``, negative inside."""
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray: ...
+
+
+def _regions(regions: Iterable[SignedDistance] | Mapping[str, SignedDistance]) -> list[SignedDistance]:
+    return list(regions.values()) if isinstance(regions, Mapping) else list(regions)
+
+
+def _signed(region: SignedDistance, Y: np.ndarray, kind: str, index: int) -> np.ndarray:
+    sd = np.asarray(region.signed_distance(Y), dtype=float)
+    if sd.shape != Y.shape[:-1]:
+        raise ValueError(
+            ERR_SD_SHAPE.format(kind=kind, index=index, shape=sd.shape, points=Y.shape, expected=Y.shape[:-1])
+        )
+    return sd
+
+
+def conventional_cost(
+    Y: ArrayLike,
+    obstacles: Iterable[SignedDistance] | Mapping[str, SignedDistance],
+    targets: Iterable[SignedDistance] | Mapping[str, SignedDistance],
+    dt: float,
+    c1: float = 0.6,
+    c2: float = 0.5,
+) -> float | np.ndarray:
+    r"""Conventional obstacle/target cost ``Jbar = -c1 J_O + c2 J_G`` (paper eq. 7).
+
+    Parameters
+    ----------
+    Y : array_like, shape (T, D) or (M, T, D)
+        Trajectories (metres).
+    obstacles : sequence (or mapping) of regions
+        Objects with ``signed_distance(P)``, negative inside.
+    targets : sequence (or mapping) of regions
+        Regions to visit, same protocol.
+    dt : float
+        Sampling period in seconds (weights the penetration integral).
+    c1, c2 : float
+        Weights of the obstacle and target terms (paper: 0.6, 0.5).
+
+    Returns
+    -------
+    float or numpy.ndarray, shape (M,)
+        Non-negative for non-negative ``c1, c2``; 0 iff no obstacle is
+        penetrated and every target is reached. Units: metres times seconds
+        (obstacle term) plus metres (target term).
+
+    Raises
+    ------
+    ValueError
+        Bad ``Y`` or ``dt``, or a region returning the wrong shape.
+    """
+    arr = np.asarray(Y, dtype=float)
+    if arr.ndim not in (2, 3):
+        raise ValueError(ERR_Y_SHAPE.format(shape=arr.shape))
+    if not np.isfinite(arr).all():
+        raise ValueError(ERR_Y_FINITE)
+    dt_f = float(dt)
+    if not math.isfinite(dt_f) or dt_f <= 0.0:
+        raise ValueError(ERR_DT.format(dt=dt))
+    single = arr.ndim == 2
+    batch = arr[None] if single else arr
+    j_o = np.zeros(batch.shape[0])
+    for i, obstacle in enumerate(_regions(obstacles)):
+        j_o += np.minimum(0.0, _signed(obstacle, batch, "obstacle", i)).sum(axis=1) * dt_f
+    j_g = np.zeros(batch.shape[0])
+    for i, target in enumerate(_regions(targets)):
+        j_g += np.maximum(0.0, _signed(target, batch, "target", i)).min(axis=1)
+    cost = -float(c1) * j_o + float(c2) * j_g
+    return float(cost[0]) if single else cost
+
+
+class _IsolatedGlobalRNG:
+    """Run pycma on its own copy of numpy's legacy global RNG.
+
+    pycma draws from ``np.random`` (the global state). Swapping its state in
+    and out around every pycma call keeps runs reproducible even when the
+    cost function uses ``np.random`` too, and leaves the caller's global
+    state untouched.
+    """
+
+    def __init__(self) -> None:
+        self._state: Any = np.random.get_state()
+        self._outer: Any = None
+
+    def __enter__(self) -> None:
+        self._outer = np.random.get_state()
+        np.random.set_state(self._state)
+
+    def __exit__(self, *exc: object) -> None:
+        self._state = np.random.get_state()
+        np.random.set_state(self._outer)
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _evaluate(cost_fn: Callable[[np.ndarray], ArrayLike], X: np.ndarray, update: int) -> np.ndarray:
+    out = np.asarray(cost_fn(X), dtype=float)
+    if out.shape != (X.shape[0],):
+        raise ValueError(ERR_COST.format(what=f"shape {out.shape}", update=update, detail=f"expected ({X.shape[0]},)"))
+    bad = ~np.isfinite(out)
+    if bad.any():
+        raise ValueError(
+            ERR_COST.format(what="non-finite costs", update=update, detail=f"NaN or inf for rows {np.flatnonzero(bad).tolist()}")
+        )
+    return out
+
+
+def optimize_cmaes(
+    cost_fn: Callable[[np.ndarray], ArrayLike],
+    n_params: int,
+    *,
+    theta_init: ArrayLike | None = None,
+    sigma0: float = math.sqrt(0.05),
+    popsize: int = 20,
+    max_updates: int = 100,
+    max_rollouts: int | None = None,
+    seed: int = 0,
+    tol: float = 0.0,
+    converge_updates: int = 1,
+    progress: bool = True,
+    callback: Callable[[PIBBHistory], bool | None] | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> PIBBResult:
+    r"""Minimise a batch cost with CMA-ES (pycma), PI^BB-compatible interface.
+
+    Parameters
+    ----------
+    cost_fn : callable
+        ``(M, P) -> (M,)`` finite costs. Called once per generation with the
+        ``popsize`` samples and once with the distribution mean ``(1, P)``
+        (for the learning curve and the convergence test, as in PI^BB).
+    n_params : int
+        Length ``P`` of ``theta``.
+    theta_init : array_like, shape (P,), optional
+        Initial mean; default zeros.
+    sigma0 : float, default sqrt(0.05)
+        Initial step size; ``sigma0**2 * I`` is PI^BB's initial covariance
+        ``lambda_init * I`` with ``lambda_init = 0.05``.
+    popsize : int, default 20
+        Samples per generation (PI^BB's ``M``).
+    max_updates : int, default 100
+        Maximum generations.
+    max_rollouts : int, optional
+        Maximum cost evaluations; a generation (``popsize + 1``) is only
+        started if it fits.
+    seed : int, default 0
+        Seed; pycma receives ``seed + 1`` (pycma reads 0 as "use the clock").
+        pycma's draws come from a private copy of numpy's global RNG, so the
+        caller's ``np.random`` state is neither used nor changed.
+    tol : float, default 0.0
+        Converged when the mean's cost is ``<= tol`` for ``converge_updates``
+        consecutive generations.
+    converge_updates : int, default 1
+    progress : bool, default True
+        tqdm bar on stderr (generation, best cost, mean cost).
+    callback : callable, optional
+        ``callback(history)`` after every generation; ``True`` stops.
+    options : mapping, optional
+        Extra pycma options (e.g. ``{"tolfun": 0}``); ours take precedence for
+        ``popsize``, ``seed`` and verbosity.
+
+    Returns
+    -------
+    PIBBResult
+        ``history.eigenvalues`` are those of ``sigma^2 C``. ``stop_reason``
+        is ``"converged"``, ``"max_updates"``, ``"max_rollouts"``,
+        ``"callback"``, or ``"cma:<criteria>"`` when pycma stops by itself.
+
+    Raises
+    ------
+    ImportError
+        pycma is not installed (``pip install pibb-tl[cmaes]``).
+    ValueError
+        Bad arguments, or ``cost_fn`` returning a wrong shape or non-finite
+        costs (the message names the generation).
+    """
+    try:
+        import cma
+    except ImportError as exc:
+        raise ImportError(ERR_NO_CMA) from exc
+    if not _is_int(n_params) or n_params < 1:
+        raise ValueError(ERR_INT.format(name="n_params", low=1, value=n_params))
+    for name, value, low in (("popsize", popsize, 2), ("max_updates", max_updates, 0),
+                             ("converge_updates", converge_updates, 1), ("seed", seed, 0)):
+        if not _is_int(value) or value < low:
+            raise ValueError(ERR_INT.format(name=name, low=low, value=value))
+    if max_rollouts is not None and (not _is_int(max_rollouts) or max_rollouts < 0):
+        raise ValueError(ERR_INT.format(name="max_rollouts", low=0, value=max_rollouts))
+    s0 = float(sigma0)
+    if not math.isfinite(s0) or s0 <= 0.0:
+        raise ValueError(ERR_POSITIVE.format(name="sigma0", value=sigma0))
+    tol_f = float(tol)
+    if math.isnan(tol_f):
+        raise ValueError(ERR_TOL.format(value=tol))
+    x0 = np.zeros(n_params) if theta_init is None else np.asarray(theta_init, dtype=float)
+    if x0.shape != (n_params,) or not np.isfinite(x0).all():
+        raise ValueError(ERR_X0.format(n=n_params, shape=np.shape(theta_init)))
+
+    opts: dict[str, Any] = dict(options or {})
+    opts.update(
+        popsize=int(popsize), seed=int(seed) + _CMA_SEED_OFFSET, verbose=-9, verb_disp=0, verb_log=0
+    )
+    rng = _IsolatedGlobalRNG()
+    with rng:
+        es = cma.CMAEvolutionStrategy(x0.copy(), s0, opts)
+
+    from tqdm.auto import tqdm
+
+    history = PIBBHistory()
+    best_cost, best_theta = math.inf, x0.copy()
+    rollouts, generations = 0, 0
+    mean = x0.copy()
+    reason = ""
+    bar = tqdm(total=max_updates, desc="CMA-ES generation", unit="gen", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    try:
+        while True:
+            if _trailing_below(history.mean_cost, tol_f) >= converge_updates:
+                reason = "converged"
+                break
+            if generations >= max_updates:
+                reason = "max_updates"
+                break
+            if max_rollouts is not None and rollouts + popsize + 1 > max_rollouts:
+                reason = "max_rollouts"
+                break
+            with rng:
+                stop = es.stop()
+            if stop:
+                reason = "cma:" + ",".join(sorted(stop))
+                break
+            update = generations + 1
+            with rng:
+                X = np.array(es.ask(), dtype=float)
+            costs = _evaluate(cost_fn, X, update)
+            with rng:
+                es.tell(list(X), costs.tolist())
+            mean = np.array(es.mean, dtype=float)
+            mean_cost = float(_evaluate(cost_fn, mean[None, :], update)[0])
+            generations = update
+            rollouts += X.shape[0] + 1
+            i = int(np.argmin(costs))
+            if costs[i] < best_cost:
+                best_cost, best_theta = float(costs[i]), X[i].copy()
+            if mean_cost < best_cost:
+                best_cost, best_theta = mean_cost, mean.copy()
+            history.mean.append(mean.copy())
+            history.eigenvalues.append(es.sigma**2 * np.linalg.eigvalsh(np.asarray(es.sm.covariance_matrix)))
+            history.sample_costs.append(costs)
+            history.mean_cost.append(mean_cost)
+            history.best_cost.append(best_cost)
+            history.rollouts.append(rollouts)
+            bar.update(1)
+            bar.set_postfix(best=f"{best_cost:.4g}", mean=f"{mean_cost:.4g}", refresh=False)
+            if callback is not None and callback(history):
+                reason = "callback"
+                break
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    return PIBBResult(
+        theta=mean,
+        cost=history.mean_cost[-1] if history.mean_cost else math.nan,
+        updates=generations,
+        rollouts=rollouts,
+        converged=_trailing_below(history.mean_cost, tol_f) >= converge_updates,
+        wall_time_s=wall,
+        history=history,
+        best_theta=best_theta,
+        best_cost=best_cost,
+        stop_reason=reason,
+    )
