@@ -1,0 +1,130 @@
+"""Tests for `pibb_tl.envs.rendering`: headless EGL frames, presets, trails."""
+
+from __future__ import annotations
+
+import os
+
+# Before anything imports mujoco: MuJoCo picks its GL backend at import.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from pibb_tl.envs import rendering, scene  # noqa: E402
+from test_scene import planar_task  # noqa: E402
+
+WIDTH, HEIGHT = 320, 240
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return scene.build_model(planar_task())
+
+
+@pytest.fixture(scope="module")
+def renderer(model: mujoco.MjModel):
+    renderer = rendering.make_renderer(model, WIDTH, HEIGHT)
+    yield renderer
+    renderer.close()
+
+
+def _ready(model: mujoco.MjModel) -> mujoco.MjData:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("ready").id)
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def _changed(a: np.ndarray, b: np.ndarray) -> float:
+    """Fraction of pixels that differ noticeably."""
+    return float((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 10).mean())
+
+
+def test_frame_not_blank(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    frame = rendering.render_frame(renderer, _ready(model))
+    assert frame.shape == (HEIGHT, WIDTH, 3) and frame.dtype == np.uint8
+    assert frame.std() > 20.0, "the frame is (nearly) uniform"
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100
+
+
+def test_moving_arm_changes_frame(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    data = _ready(model)
+    before = rendering.render_frame(renderer, data)
+    data.qpos[model.joint("shoulder_pan_joint").id] += 0.6
+    mujoco.mj_forward(model, data)
+    after = rendering.render_frame(renderer, data)
+    assert _changed(before, after) > 0.01
+
+
+def test_trail_changes_pixels(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    data = _ready(model)
+    plain = rendering.render_frame(renderer, data)
+    s = np.linspace(0.0, 1.0, 40)
+    trail = np.c_[0.15 + 0.6 * s, 0.4 * np.sin(2 * np.pi * s), np.full_like(s, 0.05)]
+    with_trail = rendering.render_frame(renderer, data, trail=trail, trail_width=0.01)
+    assert _changed(plain, with_trail) > 0.005
+    # The trail's colour appears: near-black pixels where the table was.
+    dark = (with_trail.max(axis=2) < 40) & (plain.max(axis=2) > 80)
+    assert dark.sum() > 100
+    # A trail longer than the free geom slots is cut, not an error.
+    free = renderer.scene.maxgeom - renderer.scene.ngeom
+    long_trail = np.c_[np.linspace(0.1, 0.8, free + 50), np.zeros(free + 50), np.full(free + 50, 0.05)]
+    rendering.render_frame(renderer, data, trail=long_trail)
+    assert renderer.scene.ngeom == renderer.scene.maxgeom
+
+
+def test_labels_drawn(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    data = _ready(model)
+    plain = rendering.render_frame(renderer, data, labels=False)
+    labelled = rendering.render_frame(renderer, data, labels=True)
+    labels = {g.label for g in renderer.scene.geoms[: renderer.scene.ngeom] if g.label}
+    assert labels == {"A", "B", "G", "O", "W"}
+    assert _changed(plain, labelled) > 0.001
+
+
+def test_regions_visible(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    """Hiding geom group 1 (regions, human workspace) changes the image."""
+    data = _ready(model)
+    option = mujoco.MjvOption()
+    shown = rendering.render_frame(renderer, data, scene_option=option, labels=False)
+    option.geomgroup[scene.REGION_GROUP] = 0
+    hidden = rendering.render_frame(renderer, data, scene_option=option, labels=False)
+    assert _changed(shown, hidden) > 0.01
+
+
+def test_presets_leave_model_unchanged(model: mujoco.MjModel) -> None:
+    before = (model.vis.quality.offsamples, model.vis.quality.shadowsize)
+    for preset in rendering.PRESETS:
+        renderer = rendering.make_renderer(model, 160, 120, preset=preset)
+        try:
+            frame = rendering.render_frame(renderer, _ready(model))
+            assert frame.std() > 20.0
+            shadows = renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW]
+            assert bool(shadows) == (preset == "pretty")
+        finally:
+            renderer.close()
+        assert (model.vis.quality.offsamples, model.vis.quality.shadowsize) == before
+
+
+def test_context_manager_closes(model: mujoco.MjModel) -> None:
+    with rendering.make_renderer(model, 64, 48) as renderer:
+        assert rendering.render_frame(renderer, _ready(model)).shape == (48, 64, 3)
+
+
+def test_errors(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    data = _ready(model)
+    with pytest.raises(ValueError, match="preset"):
+        rendering.make_renderer(model, preset="ugly")
+    with pytest.raises(ValueError, match="offscreen buffer"):
+        rendering.make_renderer(model, 4000, 3000)
+    with pytest.raises(ValueError, match="positive"):
+        rendering.make_renderer(model, 0, 10)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        rendering.render_frame(renderer, data, trail=np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        rendering.render_frame(renderer, data, trail=np.full((5, 3), np.nan))
+    with pytest.raises(ValueError, match="trail_rgba"):
+        rendering.render_frame(renderer, data, trail_rgba=(2, 0, 0, 1))
+    with pytest.raises(ValueError, match="camera"):
+        rendering.render_frame(renderer, data, camera="no_such_camera")
