@@ -166,7 +166,8 @@ def build_spec(task: Any | None = None) -> mujoco.MjSpec:
         docstring) whose regions, obstacles and human workspace are added.
 
     Returns:
-      A new, uncompiled-since-edit `mujoco.MjSpec` owned by the caller.
+      A new `mujoco.MjSpec` owned by the caller (not compiled since the task
+      geometry was added; edit it further or call `.compile()`).
 
     Raises:
       ValueError: on a bad dimension, plane height, obstacle name or region
