@@ -1,0 +1,41 @@
+"""Gymnasium environments of PI^BB-TL (installed as ``pibb_tl.envs``).
+
+Importing this package (``import pibb_tl`` does) registers:
+
+* ``pibb_tl/PointDMP-v0``: :class:`pibb_tl.envs.point_dmp.PointDMPEnv`, the
+  kinematic point (the DMP output is the trajectory), default task
+  ``case2-prefer-b``;
+* ``pibb_tl/UR5eDMP-v0``: :class:`pibb_tl.envs.ur5e_dmp.UR5eDMPEnv`, the
+  simulated UR5e tracking the DMP trajectory, default task ``ur5e-reagent``.
+
+One step is one episode: the environment terminates by itself, so no
+``TimeLimit`` is registered (it would also flag the step as truncated). In a process that did not
+import ``pibb_tl`` (a ``spawn`` worker), ``gym.make("pibb_tl.envs:pibb_tl/UR5eDMP-v0")``
+imports this module first.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__all__ = ["POINT_ENV_ID", "UR5E_ENV_ID"]
+
+POINT_ENV_ID = "pibb_tl/PointDMP-v0"
+UR5E_ENV_ID = "pibb_tl/UR5eDMP-v0"
+
+
+def _register() -> None:
+    registry = gym.envs.registration.registry
+    if POINT_ENV_ID not in registry:
+        gym.register(
+            id=POINT_ENV_ID,
+            entry_point="pibb_tl.envs.point_dmp:PointDMPEnv",
+        )
+    if UR5E_ENV_ID not in registry:
+        gym.register(
+            id=UR5E_ENV_ID,
+            entry_point="pibb_tl.envs.ur5e_dmp:UR5eDMPEnv",
+        )
+
+
+_register()

@@ -1,0 +1,237 @@
+"""Shared one-step-episode logic of the PI^BB-TL environments (SPEC sections 5, 9).
+
+An episode of a DMP environment is a single step: the action is the DMP
+parameter vector ``theta``, :meth:`DMPEnvBase.step` generates the DMP
+trajectory, executes it (subclass hook :meth:`DMPEnvBase._execute`: the
+kinematic point simply follows it, the UR5e tracks it in MuJoCo), evaluates the
+task's formula on the executed trajectory and terminates::
+
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(theta)
+    # reward = -cost, terminated = True, truncated = False
+
+``info`` (every environment):
+
+=====================  =======================================================
+``robustness``         exact robustness of the executed trajectory (m)
+``smooth_robustness``  smoothed robustness ``rho~`` (task's ``k1``, ``k2``) (m)
+``cost``               ``max(0, -rho~)`` ("satisfy") or ``max(0, m - rho~)``
+                       ("margin m"), the task's cost mode
+``satisfied``          ``robustness > 0``
+``trajectory``         ``(T, D)`` executed trajectory in task coordinates (m)
+``planned_trajectory`` ``(T, D)`` the DMP's output (m)
+=====================  =======================================================
+
+plus what :meth:`DMPEnvBase._execute` adds (the UR5e's tracker figures).
+
+**Action space**: ``Box(-theta_max, theta_max, (task.n_params,), float64)``,
+``theta_max`` a constructor keyword (default :data:`THETA_MAX` = 1000, far
+beyond any useful DMP weight: the task files' trajectories use weights of
+order 10-100). The bounds document the range; finite actions outside them are
+executed as they are (not clipped), so that an optimizer's samples are never
+silently altered. A NaN/inf action or one of the wrong shape raises ValueError.
+
+**Observation space**: the task's context, constant over an episode, as a
+float64 vector (names in :attr:`DMPEnvBase.observation_names`)::
+
+    [start (D), goal (D), centre of region 1 (D), ..., centre of region K (D)]
+
+regions (obstacles included) in sorted name order, every coordinate in
+metres; bounds ``[-obs_bound, obs_bound]`` with ``obs_bound = max(1000,
+2 * max |coordinate|)``.
+
+**Rendering**: ``render_mode="rgb_array"`` returns the current frame (after a
+step: the final state with the executed path drawn as a trail);
+``"rgb_array_list"`` returns the frames of the whole last episode, sampled at
+``metadata["render_fps"]`` frames per second of simulated time (after a reset:
+the initial frame alone).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pibb_tl.task import Task, load_task
+
+__all__ = ["THETA_MAX", "DMPEnvBase", "TaskLike"]
+
+#: Default bound of the action space (DMP weights).
+THETA_MAX = 1e3
+#: Default bound of the observation space (metres).
+OBS_BOUND = 1e3
+
+TaskLike = str | Path | Task
+
+
+class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
+    """One step = one DMP episode on a PI^BB-TL task (see the module docstring).
+
+    Args:
+        task: a built-in task name, a path to a task file, or a
+            :class:`pibb_tl.task.Task`.
+        theta_max: bound of the action space (see the module docstring).
+        render_mode: None, ``"rgb_array"`` or ``"rgb_array_list"``.
+        width, height: frame size in pixels.
+        render_fps: frames per second of simulated time in
+            ``"rgb_array_list"`` mode (also ``metadata["render_fps"]``).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 30}
+    default_task: str = "case2-prefer-b"
+
+    def __init__(
+        self,
+        task: TaskLike | None = None,
+        *,
+        theta_max: float = THETA_MAX,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        render_fps: int = 30,
+    ) -> None:
+        self.task: Task = load_task(self.default_task if task is None else task)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        if not (np.isfinite(theta_max) and theta_max > 0):
+            raise ValueError(f"theta_max must be a positive finite number, got {theta_max!r}")
+        if render_fps <= 0:
+            raise ValueError(f"render_fps must be positive, got {render_fps!r}")
+        self.render_mode = render_mode
+        self.width = int(width)
+        self.height = int(height)
+        self.metadata = {**type(self).metadata, "render_fps": int(render_fps)}
+        self.theta_max = float(theta_max)
+        self.dt = float(self.task.dt)
+        self.n_params = int(self.task.n_params)
+        self.action_space = spaces.Box(-self.theta_max, self.theta_max, (self.n_params,), np.float64)
+
+        names, obs = self._context()
+        self.observation_names: tuple[str, ...] = names
+        self._obs = obs
+        bound = max(OBS_BOUND, 2.0 * float(np.abs(obs).max(initial=0.0)))
+        self.observation_space = spaces.Box(-bound, bound, obs.shape, np.float64)
+
+        self._frames: list[np.ndarray] = []
+        self._last_info: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ hooks
+    def _execute(self, planned: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """Run the planned trajectory ``(T, D)``; returns (executed ``(T, D)``, extra info).
+
+        Called by :meth:`step`; subclasses render the frames of the episode
+        here when ``render_mode == "rgb_array_list"``.
+        """
+        raise NotImplementedError
+
+    def _reset_state(self) -> None:
+        """Restore the whole simulation state (called by :meth:`reset`)."""
+
+    def _render_current(self) -> np.ndarray:
+        """The frame of the current state, ``(height, width, 3)`` uint8."""
+        raise NotImplementedError
+
+    # -------------------------------------------------------------- context
+    def _context(self) -> tuple[tuple[str, ...], np.ndarray]:
+        task = self.task
+        axes = "xyz"[: task.dimension]
+        names: list[str] = []
+        parts: list[np.ndarray] = []
+        for label, point in (("start", task.start), ("goal", task.goal)):
+            names += [f"{label}.{a}" for a in axes]
+            parts.append(np.asarray(point, float))
+        for rname in sorted(task.regions):
+            center = np.asarray(task.regions[rname].to_dict()["center"], float)
+            names += [f"{rname}.center.{a}" for a in axes]
+            parts.append(center[: task.dimension])
+        return tuple(names), np.concatenate(parts).astype(np.float64)
+
+    def _get_obs(self) -> np.ndarray:
+        return self._obs.copy()
+
+    # ------------------------------------------------------------------- API
+    def check_action(self, action: Any) -> np.ndarray:
+        """The action as a float64 ``(n_params,)`` vector; ValueError if malformed."""
+        try:
+            theta = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be a numeric array of shape ({self.n_params},): {exc}") from None
+        if theta.shape != (self.n_params,):
+            raise ValueError(
+                f"action must be the DMP parameter vector of shape ({self.n_params},) "
+                f"for task {self.task.name!r}, got shape {theta.shape}"
+            )
+        if not np.all(np.isfinite(theta)):
+            bad = np.flatnonzero(~np.isfinite(theta))
+            raise ValueError(f"action contains NaN or inf at indices {bad.tolist()}")
+        return theta
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: restores the whole state; ``options`` is unused.
+
+        The environment has no randomness of its own (the task is fixed); the
+        seed only seeds :attr:`np_random` (Gymnasium's convention).
+        """
+        super().reset(seed=seed)
+        self._reset_state()
+        self._last_info = None
+        self._frames = []
+        if self.render_mode == "rgb_array_list":
+            self._frames.append(self._render_current())
+        return self._get_obs(), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Run one whole episode with DMP parameters ``action``; always terminates."""
+        theta = self.check_action(action)
+        planned = np.asarray(self.task.dmp.positions(theta), dtype=np.float64)
+        self._frames = []
+        executed, extra = self._execute(planned)
+        task = self.task
+        rho = float(task.robustness(executed))
+        rho_s = float(task.robustness(executed, smooth=True))
+        cost = float(task.cost_from_smooth_robustness(rho_s))
+        info: dict[str, Any] = {
+            "robustness": rho,
+            "smooth_robustness": rho_s,
+            "cost": cost,
+            "satisfied": bool(rho > 0.0),
+            "trajectory": executed,
+            "planned_trajectory": planned,
+        }
+        info.update(extra)
+        self._last_info = info
+        return self._get_obs(), -cost, True, False, info
+
+    def render(self) -> np.ndarray | list[np.ndarray] | None:  # type: ignore[override]
+        """See the module docstring; None when ``render_mode`` is None."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode= to the constructor")
+            return None
+        if self.render_mode == "rgb_array":
+            return self._render_current()
+        if not self._frames:
+            self._frames.append(self._render_current())
+        return list(self._frames)
+
+    # --------------------------------------------------------------- helpers
+    def frame_steps(self, n_steps: int) -> np.ndarray:
+        """Control-step indices of the frames of an episode of ``n_steps`` samples.
+
+        Frame ``k`` shows simulated time ``k / render_fps``, i.e. the sample
+        nearest to it; the last sample is always included.
+        """
+        duration = (n_steps - 1) * self.dt
+        fps = self.metadata["render_fps"]
+        times = np.arange(0.0, duration + 1e-9, 1.0 / fps)
+        idx = np.unique(np.minimum(np.rint(times / self.dt).astype(int), n_steps - 1))
+        if idx[-1] != n_steps - 1:
+            idx = np.append(idx, n_steps - 1)
+        return idx

@@ -1,0 +1,172 @@
+"""The kinematic point environment ``pibb_tl/PointDMP-v0`` (SPEC sections 5, 7, 9).
+
+The DMP output *is* the trajectory: a point that follows the planned path
+exactly (2-D or 3-D, the task's dimension). Everything else (action,
+observation, reward, ``info``) is the shared one-step-episode contract of
+:mod:`pibb_tl.envs.base`.
+
+Rendering draws a top-down (x-y) view with numpy alone, no OpenGL: the
+task's regions as translucent areas (obstacles red), the start (black ring)
+and goal (black cross), the path so far as a dark line and the point as a
+disc. For a 3-D task the regions are cut at the height of their own centre.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pibb_tl.envs.base import THETA_MAX, DMPEnvBase, TaskLike
+
+__all__ = ["PointDMPEnv"]
+
+_BACKGROUND = np.array([250, 250, 250], np.uint8)
+_OBSTACLE = np.array([200, 40, 40], float)
+_REGION_COLOURS = np.array(
+    [(0, 114, 178), (0, 158, 115), (204, 121, 167), (230, 159, 0), (86, 180, 233), (213, 94, 0)], float
+)
+_PATH = np.array([30, 30, 30], np.uint8)
+_POINT = np.array([20, 20, 160], np.uint8)
+
+
+class PointDMPEnv(DMPEnvBase):
+    """A point that executes the DMP trajectory exactly.
+
+    Args:
+        task: built-in task name, task file path or :class:`~pibb_tl.task.Task`
+            (default ``"case2-prefer-b"``).
+        theta_max: action bound (DMP weights), see :mod:`pibb_tl.envs.base`.
+        render_mode: None, ``"rgb_array"`` or ``"rgb_array_list"``.
+        width, height: frame size in pixels.
+        render_fps: frames per second of trajectory time in ``"rgb_array_list"``.
+        margin: fraction of the drawn extent added around the task geometry.
+
+    ``info["trajectory"]`` is the ``(T, D)`` trajectory (identical to
+    ``info["planned_trajectory"]``).
+    """
+
+    def __init__(
+        self,
+        task: TaskLike | None = None,
+        *,
+        theta_max: float = THETA_MAX,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        render_fps: int = 30,
+        margin: float = 0.1,
+    ) -> None:
+        super().__init__(
+            task, theta_max=theta_max, render_mode=render_mode, width=width, height=height, render_fps=render_fps
+        )
+        self._margin = float(margin)
+        self._background: np.ndarray | None = None
+        self._path: np.ndarray | None = None  # the last executed trajectory
+
+    # ------------------------------------------------------------------ hooks
+    def _reset_state(self) -> None:
+        self._path = None
+
+    def _execute(self, planned: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        self._path = planned
+        if self.render_mode == "rgb_array_list":
+            self._frames = [self._draw(planned, upto=int(t)) for t in self.frame_steps(len(planned))]
+        return planned.copy(), {}
+
+    def _render_current(self) -> np.ndarray:
+        if self._path is None:
+            start = np.asarray(self.task.start, float)[None]
+            return self._draw(start, upto=0)
+        return self._draw(self._path, upto=len(self._path) - 1)
+
+    # ---------------------------------------------------------------- drawing
+    def _frame_geometry(self) -> None:
+        """World-to-pixel map (x right, y up) and the static background."""
+        task = self.task
+        pts = [np.asarray(task.start, float)[:2], np.asarray(task.goal, float)[:2]]
+        for region in task.regions.values():
+            d = region.to_dict()
+            c = np.asarray(d["center"], float)[:2]
+            r = np.asarray(d.get("half_size", [d.get("radius", 0.0)] * 2), float)[:2]
+            pts += [c - r, c + r]
+        P = np.array(pts)
+        lo, hi = P.min(0), P.max(0)
+        span = np.maximum(hi - lo, 1e-6)
+        lo = lo - self._margin * span
+        hi = hi + self._margin * span
+        W, H = self.width, self.height
+        scale = min(W / (hi[0] - lo[0]), H / (hi[1] - lo[1]))
+        centre = 0.5 * (lo + hi)
+        self._scale = scale
+        self._offset = np.array([W / 2 - scale * centre[0], H / 2 + scale * centre[1]])
+
+        # pixel centres in world coordinates
+        u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+        world = np.stack([(u - self._offset[0]) / scale, (self._offset[1] - v) / scale], -1)
+        img = np.broadcast_to(_BACKGROUND.astype(float), (H, W, 3)).copy()
+        colour = 0
+        for name in sorted(task.regions):
+            region = task.regions[name]
+            if task.dimension == 3:
+                z = float(np.asarray(region.to_dict()["center"], float)[2])
+                q = np.concatenate([world, np.full((H, W, 1), z)], -1)
+            else:
+                q = world
+            inside = region.signed_distance(q) <= 0.0
+            if name in task.obstacles:
+                rgb, alpha = _OBSTACLE, 0.85
+            else:
+                rgb, alpha = _REGION_COLOURS[colour % len(_REGION_COLOURS)], 0.45
+                colour += 1
+            img[inside] = (1 - alpha) * img[inside] + alpha * rgb
+        bg = img.astype(np.uint8)
+        self._background = bg
+        s = self._to_px(np.asarray(task.start, float)[None])[0]
+        g = self._to_px(np.asarray(task.goal, float)[None])[0]
+        self._disc(bg, s, 6, np.array([0, 0, 0], np.uint8))
+        self._disc(bg, s, 4, _BACKGROUND)
+        for k in range(-6, 7):
+            for p in (g + [k, k], g + [k, -k]):
+                self._disc(bg, p, 1, np.array([0, 0, 0], np.uint8))
+
+    def _to_px(self, P: np.ndarray) -> np.ndarray:
+        """(N, >=2) world points -> (N, 2) pixel coordinates (column, row)."""
+        return np.stack([self._offset[0] + self._scale * P[:, 0], self._offset[1] - self._scale * P[:, 1]], 1)
+
+    def _disc(self, img: np.ndarray, c: np.ndarray, r: int, rgb: np.ndarray) -> None:
+        H, W = img.shape[:2]
+        if not np.all(np.isfinite(c)):
+            return
+        cx, cy = int(round(float(np.clip(c[0], -1e6, 1e6)))), int(round(float(np.clip(c[1], -1e6, 1e6))))
+        x0, x1 = max(cx - r, 0), min(cx + r + 1, W)
+        y0, y1 = max(cy - r, 0), min(cy + r + 1, H)
+        if x0 >= x1 or y0 >= y1:
+            return
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        mask = (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+        img[y0:y1, x0:x1][mask] = rgb
+
+    def _draw(self, Y: np.ndarray, upto: int) -> np.ndarray:
+        if self._background is None:
+            self._frame_geometry()
+        assert self._background is not None
+        img = self._background.copy()
+        H, W = img.shape[:2]
+        px = self._to_px(np.asarray(Y[: upto + 1], float))
+        px = np.clip(px, -4.0 * max(W, H), 5.0 * max(W, H))  # wild trajectories stay drawable
+        if len(px) > 1:
+            seg = np.diff(px, axis=0)
+            n = np.maximum(1, np.ceil(np.abs(seg).max(1)).astype(int))
+            n = np.minimum(n, 4 * max(W, H))
+            t = np.concatenate([np.arange(k) / k for k in n])
+            start = np.repeat(px[:-1], n, axis=0)
+            pts = start + np.repeat(seg, n, axis=0) * t[:, None]
+            pts = np.rint(pts).astype(int)
+            for dx in (0, 1):
+                for dy in (0, 1):
+                    c, r = pts[:, 0] + dx, pts[:, 1] + dy
+                    ok = (c >= 0) & (c < W) & (r >= 0) & (r < H)
+                    img[r[ok], c[ok]] = _PATH
+        self._disc(img, px[-1], 5, _POINT)
+        return img

@@ -1,0 +1,186 @@
+"""The simulated UR5e environment ``pibb_tl/UR5eDMP-v0`` (SPEC sections 8, 9).
+
+One step = one episode (the contract of :mod:`pibb_tl.envs.base`): the DMP
+trajectory of the action ``theta`` is the end-effector plan; for a planar task
+(dimension 2) its x-y points are lifted to the plane ``z = task.plane_height``
+(world metres: the robot base is at the origin, the table top at z = 0), for a
+3-D task they are used as they are. A :class:`~pibb_tl.envs.tracker.CartesianTracker`
+executes the plan on the UR5e in MuJoCo at the task's control rate (``task.dt``;
+``task.dt / model.opt.timestep`` physics steps per control step), orientation
+held pointing down. The formula is evaluated on the **achieved**
+end-effector path.
+
+``info`` adds to the base environment's keys:
+
+=========================  ====================================================
+``trajectory``             ``(T, D)`` achieved end-effector path in task
+                           coordinates (x-y for a planar task) (m)
+``planned_trajectory``     ``(T, D)`` the DMP output (m)
+``ee_positions``           ``(T, 3)`` achieved ``attachment_site`` positions (m)
+``planned_ee_positions``   ``(T, 3)`` the tracked targets (m)
+``joint_positions``        ``(T, 6)`` achieved arm joint angles (rad)
+``tracking_error_max``     max ``|achieved - planned|`` over the episode (m)
+``tracking_error_mean``    mean of the same (m)
+``joint_limit_hits``       control steps whose IK solution sat on a joint limit
+``ik_failures``            control steps whose target was out of reach
+``contacts``               arm-obstacle contacts summed over the control steps
+``unreachable``            True when any target was out of reach
+=========================  ====================================================
+
+**State after reset**: the ``home`` keyframe with the arm moved to the IK
+solution of the task's start point (solved from ``home``, at rest, the servos
+holding it): exactly the state every episode starts from. Nothing of a previous
+episode survives a reset (qpos, qvel, ctrl, act, mocap, warm starts, frames).
+
+Rendering uses :mod:`pibb_tl.envs.rendering` (EGL headless: set
+``MUJOCO_GL=egl``); frames show the camera ``camera`` (default ``task_cam``)
+with the achieved end-effector path so far drawn as a trail.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from pibb_tl.envs.base import THETA_MAX, DMPEnvBase, TaskLike
+from pibb_tl.envs.tracker import CartesianTracker
+
+__all__ = ["UR5eDMPEnv"]
+
+
+class UR5eDMPEnv(DMPEnvBase):
+    """A UR5e in MuJoCo executing the DMP trajectory through a Cartesian tracker.
+
+    Args:
+        task: built-in task name, task file path or :class:`~pibb_tl.task.Task`
+            (default ``"ur5e-reagent"``).
+        theta_max: action bound (DMP weights), see :mod:`pibb_tl.envs.base`.
+        render_mode: None, ``"rgb_array"`` or ``"rgb_array_list"``.
+        width, height: frame size in pixels (at most the scene's offscreen
+            buffer, 1280x960).
+        render_fps: frames per second of simulated time in ``"rgb_array_list"``.
+        render_preset: ``"fast"`` (default, for CPU rendering) or ``"pretty"``.
+        camera: the camera frames are rendered from.
+        tracker_kwargs: extra keywords of :class:`CartesianTracker` (damping,
+            tolerances, ``feedforward``...).
+    """
+
+    default_task = "ur5e-reagent"
+
+    def __init__(
+        self,
+        task: TaskLike | None = None,
+        *,
+        theta_max: float = THETA_MAX,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        render_fps: int = 30,
+        render_preset: str = "fast",
+        camera: str = "task_cam",
+        tracker_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            task, theta_max=theta_max, render_mode=render_mode, width=width, height=height, render_fps=render_fps
+        )
+        from pibb_tl.envs.scene import build_model
+
+        task_ = self.task
+        if task_.dimension == 2 and not (np.isfinite(task_.plane_height) and task_.plane_height > 0):
+            raise ValueError(f"task {task_.name!r}: a planar UR5e task needs plane_height > 0 (m)")
+        self.model: mujoco.MjModel = build_model(task_)
+        self.data: mujoco.MjData = mujoco.MjData(self.model)
+        self.tracker = CartesianTracker(self.model, self.data, control_dt=self.dt, **(tracker_kwargs or {}))
+        self.camera = camera
+        self.render_preset = render_preset
+        self._renderer: mujoco.Renderer | None = None
+        self._trail: list[np.ndarray] = []
+        self._home_key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        start = self._lift(np.asarray(task_.start, float)[None])[0]
+        self.tracker.reset()
+        self._q_start, _, self._start_reachable = self.tracker.solve_ik(start)
+        self.tracker.reset()
+        self._reset_state()
+
+    # ------------------------------------------------------------- helpers
+    def _lift(self, Y: np.ndarray) -> np.ndarray:
+        """Task coordinates (T, D) -> world points (T, 3)."""
+        if self.task.dimension == 3:
+            return np.ascontiguousarray(Y, dtype=float)
+        P = np.empty((Y.shape[0], 3))
+        P[:, :2] = Y
+        P[:, 2] = self.task.plane_height
+        return P
+
+    def _ensure_renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            from pibb_tl.envs.rendering import make_renderer
+
+            self._renderer = make_renderer(self.model, self.width, self.height, preset=self.render_preset)
+        return self._renderer
+
+    # --------------------------------------------------------------- hooks
+    def _reset_state(self) -> None:
+        m, d = self.model, self.data
+        if self._home_key >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, self._home_key)
+        else:
+            mujoco.mj_resetData(m, d)
+        tr = self.tracker
+        d.qpos[tr.qadr] = self._q_start
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        d.ctrl[tr.actuator_ids] = self._q_start + d.qfrc_bias[tr.vadr] / tr.kp
+        tr.reset()
+        self._trail = []
+
+    def _execute(self, planned: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        targets = self._lift(planned)
+        callback = None
+        if self.render_mode == "rgb_array_list":
+            renderer = self._ensure_renderer()
+            wanted = set(int(t) for t in self.frame_steps(len(targets)))
+            sid = self.tracker.site_id
+            trail: list[np.ndarray] = []
+            from pibb_tl.envs.rendering import render_frame
+
+            def callback(t: int, data: mujoco.MjData) -> None:
+                trail.append(data.site_xpos[sid].copy())
+                if t in wanted:
+                    self._frames.append(
+                        render_frame(renderer, data, camera=self.camera, trail=np.array(trail))
+                    )
+
+        res = self.tracker.track(targets, callback=callback)
+        self._trail = [res.ee_positions]
+        D = self.task.dimension
+        achieved = res.ee_positions[:, :D].copy()
+        info = {
+            "ee_positions": res.ee_positions,
+            "planned_ee_positions": res.planned,
+            "joint_positions": res.joint_positions,
+            "tracking_error_max": res.tracking_error_max,
+            "tracking_error_mean": res.tracking_error_mean,
+            "joint_limit_hits": res.joint_limit_hits,
+            "ik_failures": res.ik_failures,
+            "contacts": res.contacts,
+            "unreachable": bool(res.unreachable),
+        }
+        return achieved, info
+
+    def _render_current(self) -> np.ndarray:
+        from pibb_tl.envs.rendering import render_frame
+
+        renderer = self._ensure_renderer()
+        trail = self._trail[0] if self._trail else None
+        return render_frame(renderer, self.data, camera=self.camera, trail=trail)
+
+    # ----------------------------------------------------------------- API
+    def close(self) -> None:
+        """Release the renderer (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
