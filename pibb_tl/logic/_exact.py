@@ -1,0 +1,130 @@
+"""Exact robustness kernels (SPEC section 3) on signals of shape (M, T).
+
+``*_sig`` return the signal ``r_t`` for every start ``t`` (M, T); ``*_v0`` return
+``r_0`` only (M,). All loops over time are numpy accumulates, except ``until_sig``,
+which composes clamps in log2(T) vectorised doubling steps.
+"""
+
+from __future__ import annotations
+
+from functools import reduce
+
+import numpy as np
+
+
+def _suffix(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
+    # ufunc.accumulate runs forward; a suffix reduction is a forward one on the reversed signal.
+    return ufunc.accumulate(x[:, ::-1], axis=1)[:, ::-1]
+
+
+def weigh_and(xs: list[np.ndarray], wb: np.ndarray) -> np.ndarray:
+    """Stack ``a_i(x_i)``: ``(1 - wb_i) x`` where ``x > 0`` else ``wb_i x`` (SPEC section 3)."""
+    X = np.stack(xs)
+    shape = (-1,) + (1,) * (X.ndim - 1)
+    return X * np.where(X > 0, (1.0 - wb).reshape(shape), wb.reshape(shape))
+
+
+def weigh_or(xs: list[np.ndarray], wb: np.ndarray) -> np.ndarray:
+    """Stack ``o_i(x_i)``: ``wb_i x`` where ``x > 0`` else ``(1 - wb_i) x``."""
+    X = np.stack(xs)
+    shape = (-1,) + (1,) * (X.ndim - 1)
+    return X * np.where(X > 0, wb.reshape(shape), (1.0 - wb).reshape(shape))
+
+
+def and_(xs: list[np.ndarray], wb: np.ndarray | None) -> np.ndarray:
+    """``min_i x_i`` or, weighted, ``min_i a_i(x_i)``."""
+    if wb is None:
+        return reduce(np.minimum, xs)
+    return weigh_and(xs, wb).min(axis=0)
+
+
+def or_(xs: list[np.ndarray], wb: np.ndarray | None) -> np.ndarray:
+    """``max_i x_i`` or, weighted, ``max_i o_i(x_i)``."""
+    if wb is None:
+        return reduce(np.maximum, xs)
+    return weigh_or(xs, wb).max(axis=0)
+
+
+def eventually_sig(x: np.ndarray) -> np.ndarray:
+    """``r_t = max_{t' >= t} x_t'``."""
+    return _suffix(np.maximum, x)
+
+
+def always_sig(x: np.ndarray) -> np.ndarray:
+    """``r_t = min_{t' >= t} x_t'``."""
+    return _suffix(np.minimum, x)
+
+
+def eventually_v0(x: np.ndarray) -> np.ndarray:
+    return x.max(axis=1)
+
+
+def always_v0(x: np.ndarray) -> np.ndarray:
+    return x.min(axis=1)
+
+
+def until_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+    """``r_t = max(psi_t, min(phi_t, r_{t+1}))``, ``r_{T-1} = psi_{T-1}``, without a loop over t.
+
+    Step ``t`` is the clamp ``r -> clip(r, lo_t, hi_t)`` with ``lo = psi``,
+    ``hi = max(phi, psi)`` (the last step is the constant ``psi_{T-1}``).
+    Clamps compose to clamps, ``clip(clip(r, l2, h2), l1, h1) =
+    clip(r, clip(l2, l1, h1), clip(h2, l1, h1))``, so a Hillis-Steele scan
+    composes all suffixes in ceil(log2 T) vectorised steps; the composed
+    suffix clamp starting at ``t`` is constant and equals ``r_t``.
+    """
+    lo = psi.copy()
+    hi = np.maximum(phi, psi)
+    hi[:, -1] = psi[:, -1]
+    T = phi.shape[1]
+    d = 1
+    while d < T:
+        l1, h1 = lo[:, :-d], hi[:, :-d]
+        new_lo = np.minimum(np.maximum(lo[:, d:], l1), h1)
+        new_hi = np.minimum(np.maximum(hi[:, d:], l1), h1)
+        lo[:, :-d] = new_lo
+        hi[:, :-d] = new_hi
+        d *= 2
+    return lo
+
+
+def until_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+    """``r_0 = max_t' min(psi_t', min_{t'' < t'} phi_t'')``; the empty prefix min is ``rho_max``."""
+    prefix = np.empty_like(phi)
+    prefix[:, 0] = rho_max
+    np.minimum.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
+    return np.minimum(psi, prefix).max(axis=1)
+
+
+def _then_terms(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+    # m_t = min(phi_t, max_{t' > t} psi_t'): phi at t, psi strictly later (-rho_max if none).
+    later = np.empty_like(psi)
+    later[:, -1] = -rho_max
+    later[:, :-1] = _suffix(np.maximum, psi[:, 1:])
+    return np.minimum(phi, later)
+
+
+def then_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+    """``r_t = max(r_{t+1}, min(phi_t, max_{t'>t} psi_t'))``, ``r_{T-1} = -rho_max``, as accumulates."""
+    return _suffix(np.maximum, _then_terms(phi, psi, rho_max))
+
+
+def then_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+    return _then_terms(phi, psi, rho_max).max(axis=1)
+
+
+# Release and the dual of then are the negated duals, exactly: R(a, b) = -U(-a, -b), D(a, b) = -T(-a, -b).
+def release_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+    return -until_sig(-a, -b, rho_max)
+
+
+def release_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+    return -until_v0(-a, -b, rho_max)
+
+
+def thendual_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+    return -then_sig(-a, -b, rho_max)
+
+
+def thendual_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+    return -then_v0(-a, -b, rho_max)

@@ -1,0 +1,288 @@
+"""Exact and smoothed robustness of wTLTL formulas, vectorised over a batch.
+
+:func:`compile_formula` turns a formula into a flat list of numpy steps (a
+"tape") evaluated for a whole batch ``Y (M, T, D)`` at once. Each node is asked
+either for its whole signal ``(M, T)`` or only for its value at ``t = 0``
+``(M,)``; boolean nodes pass the request down, temporal nodes ask their
+operands for signals. So a top-level ``(A T B) & (!B U A) & G !O`` costs O(T),
+and only a temporal operator nested under another one pays for its signal
+(O(T) exact; O(T^2) smoothed U/T/R/D, still vectorised). Identical sub-formulas
+and each region's signed distance are computed once per call.
+
+Conventions (SPEC sections 3 and 4; ``docs/grammar.md``):
+
+* predicate values are clipped to ``[-rho_max, rho_max]``: ``rho_max`` stands
+  for infinity, so it must bound every value. This makes the SPEC's linear
+  recursions agree exactly with the closed forms (``min(psi, rho_max) = psi``).
+* smoothed robustness is evaluated on ``formula.nnf()``, which makes it a
+  lower bound of the exact robustness (SPEC thm. 2).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from . import _exact, _smooth
+from .syntax import (
+    Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula, Implies, Not, Or,
+    Release, Then, ThenDual, Top, Until,
+)
+
+__all__ = ["DEFAULT_K1", "DEFAULT_K2", "DEFAULT_RHO_MAX", "compile_formula", "evaluate"]
+
+#: soft-min sharpness; measured on case 1, see docs/grammar.md
+DEFAULT_K1 = 50.0
+#: soft-max sharpness; measured on case 1, see docs/grammar.md
+DEFAULT_K2 = 50.0
+DEFAULT_RHO_MAX = 1e3
+#: largest accepted k or rho_max; keeps every masked product far from overflow
+MAX_PARAMETER = 1e12
+
+ERR_PARAM = "{name} must be a positive finite number (at most 1e12); got {value!r}"
+ERR_NO_REGIONS = ("the formula uses region(s) {names} but no regions were given; "
+                  "pass regions={{name: Region}} (or use task.robustness)")
+ERR_MISSING_REGION = "the formula uses region {name!r}, which is not among the given regions ({given})"
+ERR_NOT_REGION = "regions[{name!r}] has no signed_distance(P) method; got {value!r}"
+ERR_NOT_ARRAY = "Y must be an array of numbers of shape (T, D) or (M, T, D); got {value}"
+ERR_NDIM = "Y must have shape (T, D) or (M, T, D); got shape {shape}"
+ERR_EMPTY = "Y must have at least one time step, one trajectory and one coordinate; got shape {shape}"
+ERR_NAN = "Y contains NaN or infinite values ({count} entries); robustness is undefined there"
+ERR_COLUMN = "the predicate {pred!r} reads coordinate {coord} (column {axis}) but Y has only D={D} columns"
+ERR_REGION_DIM = "region {name!r} is {dim}-D but Y has D={D} columns"
+ERR_FORMULA = "expected a Formula; got {value!r}"
+
+_Step = tuple[Callable[..., np.ndarray], tuple[int, ...]]
+
+
+def _parameter(value: Any, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(ERR_PARAM.format(name=name, value=value)) from None
+    if not (math.isfinite(v) and 0.0 < v <= MAX_PARAMETER):
+        raise ValueError(ERR_PARAM.format(name=name, value=value))
+    return v
+
+
+class _Compiler:
+    """Builds the tape; ``node(f, sig)`` returns the register holding ``f``'s signal or t=0 value."""
+
+    def __init__(self, regions: Mapping[str, Any], smooth: bool, k1: float, k2: float, rho_max: float) -> None:
+        self.regions = regions
+        self.smooth = smooth
+        self.k1, self.k2, self.rho_max = k1, k2, rho_max
+        self.steps: list[_Step] = []
+        self.index: dict[tuple, int] = {}
+        self.region_dims: dict[str, int] = {}
+        self.columns: dict[int, str] = {}  # axis -> a predicate reading it, for the error message
+
+    def emit(self, key: tuple, fn: Callable[..., np.ndarray], args: tuple[int, ...] = ()) -> int:
+        if key not in self.index:
+            self.steps.append((fn, args))
+            self.index[key] = len(self.steps) - 1
+        return self.index[key]
+
+    # -- leaves --------------------------------------------------------------------
+    def clip(self, x: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(x, -self.rho_max), self.rho_max)
+
+    def signed_distance(self, name: str) -> int:
+        region = self.regions[name]
+        self.region_dims[name] = int(getattr(region, "dimension", 0) or 0)
+        return self.emit(("sd", name), lambda Y, _r=region: _r.signed_distance(Y))
+
+    def leaf(self, f: Formula) -> int:
+        rho_max, clip = self.rho_max, self.clip
+        if isinstance(f, (Top, Bottom)):
+            value = rho_max if isinstance(f, Top) else -rho_max
+            return self.emit(("sig", f), lambda Y: np.full(Y.shape[:2], value))
+        if isinstance(f, Atom):
+            sd = self.signed_distance(f.name)
+            return self.emit(("sig", f), lambda Y, d: clip(-d), (sd,))
+        assert isinstance(f, Compare)
+        sign = 1.0 if f.op in (">", ">=") else -1.0  # robustness sign * (term - value)
+        c = f.value
+        if isinstance(f.term, Coord):
+            axis = f.term.axis
+            self.columns.setdefault(axis, str(f))
+            return self.emit(("sig", f), lambda Y: clip(sign * (Y[:, :, axis] - c)))
+        sd = self.signed_distance(f.term.name)
+        return self.emit(("sig", f), lambda Y, d: clip(sign * (np.maximum(d, 0.0) - c)), (sd,))
+
+    # -- nodes ---------------------------------------------------------------------
+    def node(self, f: Formula, sig: bool) -> int:
+        key = ("sig" if sig else "v0", f)
+        if key in self.index:
+            return self.index[key]
+        if isinstance(f, (Top, Bottom, Atom, Compare)):
+            r = self.leaf(f)
+            return r if sig else self.emit(key, lambda Y, x: x[:, 0], (r,))
+        if isinstance(f, Not):
+            return self.emit(key, lambda Y, x: -x, (self.node(f.arg, sig),))
+        if isinstance(f, (And, Or)):
+            return self.nary(f, key, sig)
+        if isinstance(f, Implies):
+            args = (self.node(f.left, sig), self.node(f.right, sig))
+            return self.emit(key, lambda Y, a, b: np.maximum(-a, b), args)
+        if isinstance(f, (Eventually, Always)):
+            return self.emit(key, self.unary_kernel(f, sig), (self.node(f.arg, True),))
+        if isinstance(f, (Until, Then, Release, ThenDual)):
+            args = (self.node(f.left, True), self.node(f.right, True))
+            return self.emit(key, self.binary_kernel(f, sig), args)
+        raise TypeError(ERR_FORMULA.format(value=f))
+
+    def nary(self, f: And | Or, key: tuple, sig: bool) -> int:
+        args = tuple(self.node(a, sig) for a in f.args)
+        wb = f.normalized_weights
+        is_and = isinstance(f, And)
+        if not self.smooth:
+            agg = _exact.and_ if is_and else _exact.or_
+            return self.emit(key, lambda Y, *xs: agg(list(xs), wb), args)
+        k = self.k1 if is_and else self.k2
+        soft = _smooth.smin if is_and else _smooth.smax
+        if wb is None:
+            return self.emit(key, lambda Y, *xs: soft(np.stack(xs), k), args)
+        weigh = _exact.weigh_and if is_and else _exact.weigh_or
+        # Weighted under smoothing: a_i / o_i elementwise (exact, monotone), then smin / smax.
+        return self.emit(key, lambda Y, *xs: soft(weigh(list(xs), wb), k), args)
+
+    def unary_kernel(self, f: Formula, sig: bool) -> Callable[..., np.ndarray]:
+        is_f = isinstance(f, Eventually)
+        if self.smooth:
+            k = self.k2 if is_f else self.k1
+            fn = {(True, True): _smooth.eventually_sig, (True, False): _smooth.eventually_v0,
+                  (False, True): _smooth.always_sig, (False, False): _smooth.always_v0}[is_f, sig]
+            return lambda Y, x: fn(x, k)
+        fn = {(True, True): _exact.eventually_sig, (True, False): _exact.eventually_v0,
+              (False, True): _exact.always_sig, (False, False): _exact.always_v0}[is_f, sig]
+        return lambda Y, x: fn(x)
+
+    def binary_kernel(self, f: Formula, sig: bool) -> Callable[..., np.ndarray]:
+        name = {Until: "until", Then: "then", Release: "release", ThenDual: "thendual"}[type(f)]
+        if self.smooth:
+            fn = partial(getattr(_smooth, name), k1=self.k1, k2=self.k2, rho_max=self.rho_max, full=sig)
+            return lambda Y, a, b: fn(a, b)
+        fn = getattr(_exact, f"{name}_{'sig' if sig else 'v0'}")
+        rho_max = self.rho_max
+        return lambda Y, a, b: fn(a, b, rho_max)
+
+
+def _check_regions(formula: Formula, regions: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    names = formula.names
+    if not names:
+        return regions or {}
+    if not regions:
+        raise ValueError(ERR_NO_REGIONS.format(names=", ".join(sorted(names))))
+    for name in sorted(names):
+        if name not in regions:
+            raise ValueError(ERR_MISSING_REGION.format(name=name, given=", ".join(sorted(regions)) or "none"))
+        if not callable(getattr(regions[name], "signed_distance", None)):
+            raise ValueError(ERR_NOT_REGION.format(name=name, value=regions[name]))
+    return regions
+
+
+def _batch(Y: Any) -> tuple[np.ndarray, bool]:
+    """``Y`` as a float (M, T, D) array, and whether it was a single (T, D) trajectory."""
+    try:
+        Y = np.asarray(Y, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(ERR_NOT_ARRAY.format(value=exc)) from None
+    single = Y.ndim == 2
+    if single:
+        Y = Y[None]
+    elif Y.ndim != 3:
+        raise ValueError(ERR_NDIM.format(shape=Y.shape))
+    if 0 in Y.shape:
+        raise ValueError(ERR_EMPTY.format(shape=Y.shape[1:] if single else Y.shape))
+    if not np.isfinite(Y).all():
+        raise ValueError(ERR_NAN.format(count=int(np.size(Y) - np.isfinite(Y).sum())))
+    return Y, single
+
+
+def compile_formula(
+    formula: Formula,
+    *,
+    regions: Mapping[str, Any] | None = None,
+    smooth: bool = False,
+    k1: float | None = None,
+    k2: float | None = None,
+    rho_max: float = DEFAULT_RHO_MAX,
+    signal: bool = False,
+) -> Callable[[np.ndarray], Any]:
+    """Compile ``formula`` into a batch evaluator.
+
+    Parameters
+    ----------
+    formula : Formula
+    regions : mapping, optional
+        Name -> region (``signed_distance(P)``), for named and ``dist`` predicates.
+    smooth : bool
+        Smoothed robustness on ``formula.nnf()`` (SPEC section 4).
+    k1, k2 : float, optional
+        Soft-min and soft-max sharpness (default ``DEFAULT_K1``, ``DEFAULT_K2``).
+    rho_max : float
+        Robustness of ``true`` and of an empty min; bound of every value.
+    signal : bool
+        Return the whole signal ``(M, T)`` instead of the value at ``t = 0``.
+
+    Returns
+    -------
+    callable
+        ``evaluate(Y)``: ``Y (M, T, D) -> (M,)`` (``(M, T)`` with ``signal``);
+        a single ``(T, D)`` trajectory gives a float (``(T,)``).
+
+    Raises
+    ------
+    ValueError
+        Bad parameters or missing regions (now), bad ``Y`` (at call time).
+    """
+    if not isinstance(formula, Formula):
+        raise TypeError(ERR_FORMULA.format(value=formula))
+    rho = _parameter(rho_max, "rho_max")
+    k1v = _parameter(DEFAULT_K1 if k1 is None else k1, "k1")
+    k2v = _parameter(DEFAULT_K2 if k2 is None else k2, "k2")
+    bound = _check_regions(formula, regions)
+    tree = formula.nnf() if smooth else formula
+    comp = _Compiler(bound, bool(smooth), k1v, k2v, rho)
+    out = comp.node(tree, signal)
+    steps = comp.steps[: out + 1]
+    columns = sorted(comp.columns.items())
+    region_dims = sorted(comp.region_dims.items())
+
+    def evaluate(Y: Any) -> Any:
+        Y, single = _batch(Y)
+        D = Y.shape[2]
+        for axis, pred in columns:
+            if axis >= D:
+                raise ValueError(ERR_COLUMN.format(pred=pred, coord="xyz"[axis], axis=axis, D=D))
+        for name, dim in region_dims:
+            if dim and dim != D:
+                raise ValueError(ERR_REGION_DIM.format(name=name, dim=dim, D=D))
+        regs: list[np.ndarray] = []
+        for fn, args in steps:
+            regs.append(fn(Y, *[regs[i] for i in args]))
+        result = regs[out]
+        if single:
+            return result[0] if signal else float(result[0])
+        return result
+
+    return evaluate
+
+
+def evaluate(
+    formula: Formula,
+    Y: Any,
+    *,
+    signal: bool = False,
+    smooth: bool = False,
+    k1: float | None = None,
+    k2: float | None = None,
+    regions: Mapping[str, Any] | None = None,
+    rho_max: float = DEFAULT_RHO_MAX,
+) -> Any:
+    """One-off evaluation: ``compile_formula(...)(Y)``."""
+    return compile_formula(formula, regions=regions, smooth=smooth, k1=k1, k2=k2, rho_max=rho_max, signal=signal)(Y)

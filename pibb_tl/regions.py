@@ -1,0 +1,297 @@
+"""Region shapes with exact signed distance (SPEC sections 2 and 9).
+
+A region is the set a named predicate refers to. Its robustness at a point is
+minus the signed distance to its surface: positive inside, negative outside,
+zero on the surface. Every shape works in 2-D and 3-D:
+
+========  ==========================================  ==========================
+shape     fields                                      2-D meaning
+========  ==========================================  ==========================
+sphere    ``center`` (D,), ``radius``                 circle
+box       ``center`` (D,), ``half_size`` (D,)         axis-aligned rectangle
+cylinder  ``center`` (D,), ``radius``, ``half_height``  circle (axis z is dropped)
+========  ==========================================  ==========================
+
+The signed distances are exact (not bounds), so ``dist(A) < 0.05`` means what
+it says. Regions are frozen dataclasses whose array fields are tuples, so they
+hash, compare and print like values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Region", "Sphere", "Box", "Cylinder", "region_from_dict", "SHAPES"]
+
+ERR_DIMENSION = "a region's center must have 2 or 3 coordinates; got {n}"
+ERR_NOT_FINITE = "{name} must be finite numbers; got {value!r}"
+ERR_POSITIVE = "{name} must be a positive number; got {value!r}"
+ERR_LENGTH = "{name} must have {n} entries (one per coordinate of center); got {value!r}"
+ERR_POINTS = "points must have shape (..., {dim}) for a {dim}-D region; got shape {shape}"
+ERR_HALF_HEIGHT_3D = "a 3-D cylinder needs half_height (its axis is z)"
+ERR_NOT_MAPPING = "{where}: a region must be a table of fields; got {value!r}"
+ERR_SHAPE = "{where}: unknown shape {shape!r} (expected one of: sphere, box, cylinder)"
+ERR_MISSING_SHAPE = "{where}: missing field 'shape' (one of: sphere, box, cylinder)"
+ERR_MISSING = "{where}: missing field {field!r} for shape {shape!r}"
+ERR_UNKNOWN = "{where}: unknown field {field!r} for shape {shape!r} (allowed: {allowed})"
+ERR_FIELD = "{where}: {message}"
+
+
+@runtime_checkable
+class Region(Protocol):
+    """What the logic and the environments need from a region."""
+
+    @property
+    def dimension(self) -> int:
+        """Number of coordinates, 2 or 3."""
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray:
+        """Signed distance of points ``P`` of shape ``(..., D)``; negative inside."""
+
+    def to_dict(self) -> dict:
+        """The task-file (TOML) fields of the region."""
+
+
+def _vector(value: Any, name: str) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(ERR_NOT_FINITE.format(name=name, value=value)) from None
+    if np.ndim(value) != 1 or not np.all(np.isfinite(arr)):
+        raise ValueError(ERR_NOT_FINITE.format(name=name, value=value))
+    return tuple(float(v) for v in arr)
+
+
+def _positive(value: Any, name: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(ERR_POSITIVE.format(name=name, value=value)) from None
+    if isinstance(value, bool) or not math.isfinite(number) or number <= 0.0:
+        raise ValueError(ERR_POSITIVE.format(name=name, value=value))
+    return number
+
+
+def _center(value: Any) -> tuple[float, ...]:
+    center = _vector(value, "center")
+    if len(center) not in (2, 3):
+        raise ValueError(ERR_DIMENSION.format(n=len(center)))
+    return center
+
+
+def _points(P: Any, dim: int) -> np.ndarray:
+    P = np.asarray(P, dtype=float)
+    if P.ndim == 0 or P.shape[-1] != dim:
+        raise ValueError(ERR_POINTS.format(dim=dim, shape=P.shape))
+    return P
+
+
+def _offset_norm(P: np.ndarray, center: tuple[float, ...], axes: int) -> np.ndarray:
+    """``|P[..., :axes] - center[:axes]|``, one coordinate at a time.
+
+    Per-coordinate arithmetic on (..., D) slices is several times faster than
+    broadcasting against a length-2 or 3 last axis (tiny inner loops in numpy).
+    """
+    total = None
+    for i in range(axes):
+        d = P[..., i] - center[i]
+        d *= d
+        total = d if total is None else total + d
+    return np.sqrt(total)
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """Ball (a disc in 2-D): ``sd(p) = |p - c| - r``.
+
+    Parameters
+    ----------
+    center : array_like, shape (D,)
+        Centre ``c``, ``D`` = 2 or 3.
+    radius : float
+        Radius ``r > 0``.
+    """
+
+    center: tuple[float, ...]
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _center(self.center))
+        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
+
+    @property
+    def dimension(self) -> int:
+        """Number of coordinates, 2 or 3."""
+        return len(self.center)
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray:
+        """Signed distance ``|p - c| - r`` of ``P`` (..., D) -> (...)."""
+        P = _points(P, self.dimension)
+        return _offset_norm(P, self.center, self.dimension) - self.radius
+
+    def to_dict(self) -> dict:
+        """Task-file fields: shape, center, radius."""
+        return {"shape": "sphere", "center": list(self.center), "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box (a rectangle in 2-D) with exact signed distance.
+
+    With ``q = |p - c| - h`` (componentwise),
+
+    .. math:: sd(p) = \\| \\max(q, 0) \\|_2 + \\min(\\max_i q_i, 0)
+
+    i.e. the Euclidean distance to the box outside and minus the distance to
+    the nearest face inside.
+
+    Parameters
+    ----------
+    center : array_like, shape (D,)
+    half_size : array_like, shape (D,)
+        Half the edge lengths ``h``, all positive.
+    """
+
+    center: tuple[float, ...]
+    half_size: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        center = _center(self.center)
+        half = _vector(self.half_size, "half_size")
+        if len(half) != len(center):
+            raise ValueError(ERR_LENGTH.format(name="half_size", n=len(center), value=self.half_size))
+        for h in half:
+            _positive(h, "every half_size entry")
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "half_size", half)
+
+    @property
+    def dimension(self) -> int:
+        """Number of coordinates, 2 or 3."""
+        return len(self.center)
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray:
+        """Exact signed distance of ``P`` (..., D) -> (...)."""
+        P = _points(P, self.dimension)
+        # q_i = |p_i - c_i| - h_i, one coordinate at a time (see _offset_norm).
+        outside = None
+        inside = None
+        for i in range(self.dimension):
+            q = np.abs(P[..., i] - self.center[i]) - self.half_size[i]
+            inside = q if inside is None else np.maximum(inside, q)
+            q = np.maximum(q, 0.0)
+            q *= q
+            outside = q if outside is None else outside + q
+        return np.sqrt(outside) + np.minimum(inside, 0.0)
+
+    def to_dict(self) -> dict:
+        """Task-file fields: shape, center, half_size."""
+        return {"shape": "box", "center": list(self.center), "half_size": list(self.half_size)}
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Capped cylinder with axis z (a disc in 2-D), exact signed distance.
+
+    With radial excess ``d_r = |p_xy - c_xy| - r`` and axial excess
+    ``d_z = |p_z - c_z| - h``,
+
+    .. math:: sd(p) = \\sqrt{\\max(d_r,0)^2 + \\max(d_z,0)^2} + \\min(\\max(d_r, d_z), 0)
+
+    In 2-D the axis is out of the plane, so ``sd(p) = d_r`` and
+    ``half_height`` is optional (kept for the MuJoCo scene).
+
+    Parameters
+    ----------
+    center : array_like, shape (D,)
+    radius : float
+    half_height : float or None
+        Half the length along z; required in 3-D.
+    """
+
+    center: tuple[float, ...]
+    radius: float
+    half_height: float | None = None
+
+    def __post_init__(self) -> None:
+        center = _center(self.center)
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
+        if self.half_height is None:
+            if len(center) == 3:
+                raise ValueError(ERR_HALF_HEIGHT_3D)
+        else:
+            object.__setattr__(self, "half_height", _positive(self.half_height, "half_height"))
+
+    @property
+    def dimension(self) -> int:
+        """Number of coordinates, 2 or 3."""
+        return len(self.center)
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray:
+        """Exact signed distance of ``P`` (..., D) -> (...)."""
+        P = _points(P, self.dimension)
+        d_r = _offset_norm(P, self.center, 2) - self.radius
+        if self.dimension == 2:
+            return d_r
+        d_z = np.abs(P[..., 2] - self.center[2]) - self.half_height
+        outside = np.hypot(np.maximum(d_r, 0.0), np.maximum(d_z, 0.0))
+        return outside + np.minimum(np.maximum(d_r, d_z), 0.0)
+
+    def to_dict(self) -> dict:
+        """Task-file fields: shape, center, radius and (if set) half_height."""
+        d: dict = {"shape": "cylinder", "center": list(self.center), "radius": self.radius}
+        if self.half_height is not None:
+            d["half_height"] = self.half_height
+        return d
+
+
+#: shape name -> (class, required fields, optional fields)
+SHAPES: dict[str, tuple[type, tuple[str, ...], tuple[str, ...]]] = {
+    "sphere": (Sphere, ("center", "radius"), ()),
+    "box": (Box, ("center", "half_size"), ()),
+    "cylinder": (Cylinder, ("center", "radius"), ("half_height",)),
+}
+
+
+def region_from_dict(d: Mapping[str, Any], *, where: str) -> Region:
+    """Build a region from its task-file fields.
+
+    Parameters
+    ----------
+    d : mapping
+        ``{"shape": ..., "center": [...], ...}`` as in a ``[regions.NAME]`` table.
+    where : str
+        Where the table came from (e.g. ``"task case2: regions.A"``); every
+        error message starts with it.
+
+    Raises
+    ------
+    ValueError
+        Unknown shape, missing or unknown field, or a bad value.
+    """
+    if not isinstance(d, Mapping):
+        raise ValueError(ERR_NOT_MAPPING.format(where=where, value=d))
+    if "shape" not in d:
+        raise ValueError(ERR_MISSING_SHAPE.format(where=where))
+    shape = d["shape"]
+    if not isinstance(shape, str) or shape not in SHAPES:
+        raise ValueError(ERR_SHAPE.format(where=where, shape=shape))
+    cls, required, optional = SHAPES[shape]
+    for name in required:
+        if name not in d:
+            raise ValueError(ERR_MISSING.format(where=where, field=name, shape=shape))
+    allowed = ("shape",) + required + optional
+    for name in d:
+        if name not in allowed:
+            raise ValueError(
+                ERR_UNKNOWN.format(where=where, field=name, shape=shape, allowed=", ".join(allowed))
+            )
+    try:
+        return cls(**{k: d[k] for k in required + optional if k in d})
+    except ValueError as exc:
+        raise ValueError(ERR_FIELD.format(where=where, message=exc)) from None
