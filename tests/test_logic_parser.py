@@ -1,0 +1,219 @@
+"""The wTLTL text grammar: precedence, printing, errors, round trip, fuzzing."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from logic_oracle import formulas
+from pibb_tl.logic import FormulaSyntaxError, parse
+from pibb_tl.logic.parser import MAX_DEPTH
+from pibb_tl.logic.syntax import (
+    Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Implies, Not, Or, Release, Then,
+    ThenDual, Top, Until,
+)
+
+A, B, C, G, O = (Atom(n) for n in "ABCGO")
+SETTINGS = settings(max_examples=200, deadline=None)
+
+
+# ----------------------------------------------------------------------------- precedence
+@pytest.mark.parametrize(
+    "text, tree",
+    [
+        ("true", Top()),
+        ("false", Bottom()),
+        ("A", A),
+        ("a & b & c", And((Atom("a"), Atom("b"), Atom("c")))),
+        ("(A & B) & C", And((And((A, B)), C))),
+        ("A | B & C", Or((A, And((B, C))))),
+        ("A & B | C", Or((And((A, B)), C))),
+        ("A and B or not C", Or((And((A, B)), Not(C)))),
+        ("!A U B", Until(Not(A), B)),
+        ("F A U B", Until(Eventually(A), B)),
+        ("A U B & C", And((Until(A, B), C))),
+        ("A U B U C", Until(A, Until(B, C))),
+        ("A T B U C", Then(A, Until(B, C))),
+        ("A R B", Release(A, B)),
+        ("A D B", ThenDual(A, B)),
+        ("A => B => C", Implies(A, Implies(B, C))),
+        ("A | B => C & A", Implies(Or((A, B)), And((C, A)))),
+        ("!!F G A", Not(Not(Eventually(Always(A))))),
+        ("G !O", Always(Not(O))),
+        ("x < 0.3", Compare(Coord(0), "<", 0.3)),
+        ("y >= 1", Compare(Coord(1), ">=", 1.0)),
+        ("z > -1e-2", Compare(Coord(2), ">", -0.01)),
+        ("dist(A) < 0.05", Compare(Dist("A"), "<", 0.05)),
+        ("G (x > 0) & F (y < 1)", And((Always(Compare(Coord(0), ">", 0)), Eventually(Compare(Coord(1), "<", 1))))),
+        ("F A @2 | F B @1", Or((Eventually(A), Eventually(B)), (2.0, 1.0))),
+        ("A @0.5 & B @1.5 & C @1", And((A, B, C), (0.5, 1.5, 1.0))),
+        ("(A & B) @2 | C @1", Or((And((A, B)), C), (2.0, 1.0))),
+        ("A U B @3 & C @1", And((Until(A, B), C), (3.0, 1.0))),
+        # G and F are also region names where no operand follows (case 2 has a region G)
+        ("F G", Eventually(G)),
+        ("G", G),
+        ("G G", Always(G)),
+        ("!G U (A | B)", Until(Not(G), Or((A, B)))),
+        ("F G & A", And((Eventually(G), A))),
+        ("T U A", Until(Atom("T"), A)),
+        ("F (U)", Eventually(Atom("U"))),
+        ("F\n  A\t&\r\nB", And((Eventually(A), B))),
+    ],
+)
+def test_parse(text, tree):
+    assert parse(text) == tree
+    assert parse(str(tree)) == tree
+
+
+def test_paper_formulas():
+    case1 = parse("(A T B) & (!B U A) & G (!O1 & !O2)")
+    assert case1 == And((Then(A, B), Until(Not(B), A), Always(And((Not(Atom("O1")), Not(Atom("O2")))))))
+    assert str(case1) == "(A T B) & (!B U A) & G (!O1 & !O2)"
+    text = "(F A @1 | F B @2) & F G & (!G U (A | B)) & G !O"
+    case2 = parse(text)
+    assert str(case2) == text
+    assert case2.args[0] == Or((Eventually(A), Eventually(B)), (1.0, 2.0))
+    assert case2.names == frozenset("ABGO")
+    assert str(parse("!(x > 0.5) U (y > 0.5)")) == "!(x > 0.5) U (y > 0.5)"
+
+
+def test_bytes_and_names():
+    assert parse(b"F A", names={"A"}) == Eventually(A)
+    with pytest.raises(TypeError):
+        parse(3)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- errors
+@pytest.mark.parametrize(
+    "text, message, column",
+    [
+        ("A & )", "unexpected ')'", 5),
+        ("A)", "unexpected ')'", 2),
+        ("A ^ B", "unknown operator '^'", 3),
+        ("A && B", "unknown operator '&&'", 3),
+        ("A -> B", "unknown operator '->'", 3),
+        ("A until B", "unknown operator 'until'", 3),
+        ("~A", "unknown operator '~'", 1),
+        ("F A @0 | F B @1", "weight must be a positive number", 6),
+        ("F A @-1 | F B @1", "weight must be a positive number", 6),
+        ("F A @x | F B @1", "weight must be a positive number", 5),
+        ("F A @1e999 | F B @1", "weight must be a positive number", 6),
+        ("F A @2 | F B", "weights must be given on every operand", 5),
+        ("F (A @2)", "only allowed on an operand of '&' or '|'", 6),
+        ("", "empty formula", 1),
+        ("   ", "empty formula", 4),
+        ("A &", "unexpected end of formula", 4),
+        ("(A | B", "missing ')' to close the '(' opened at column 1", 7),
+        ("x > ", "expected a number after '>'", 5),
+        ("x A", "expected a comparison", 3),
+        ("x > 1e999", "number must be finite", 5),
+        ("dist A < 1", "expected dist(NAME)", 6),
+        ("A $ B", "unexpected character '$'", 3),
+        ("A < 1", "unexpected '<'", 3),
+        ("0.5", "unexpected number 0.5", 1),
+    ],
+)
+def test_errors(text, message, column):
+    with pytest.raises(FormulaSyntaxError) as info:
+        parse(text)
+    err = info.value
+    assert isinstance(err, ValueError)
+    assert message in err.message
+    assert (err.line, err.column) == (1, column)
+    lines = str(err).split("\n")
+    assert lines[0].endswith(f"at line 1, column {column}:")
+    assert lines[1] == "  " + text.replace("\n", " ")
+    assert lines[2] == "  " + " " * (column - 1) + "^"
+
+
+def test_error_shows_line_and_caret():
+    with pytest.raises(FormulaSyntaxError) as info:
+        parse("F A\n  & G (B |)")
+    err = info.value
+    assert (err.line, err.column) == (2, 11)
+    assert str(err) == "unexpected ')' at line 2, column 11:\n    & G (B |)\n            ^"
+
+
+def test_unknown_region_names():
+    with pytest.raises(FormulaSyntaxError) as info:
+        parse("F A & F C", names={"A", "B", "G", "O"}, context="task case2")
+    assert info.value.message.startswith("name 'C' is not a region of task case2")
+    assert info.value.column == 9
+    with pytest.raises(FormulaSyntaxError, match="name 'C' is not a known region"):
+        parse("dist(C) < 1", names=set())
+
+
+@pytest.mark.parametrize("text", ["(" * 200 + "A" + ")" * 200, "!" * 500 + "A", "A U " * 300 + "A",
+                                  "A => " * 300 + "A", "F " * 400 + "A"])
+def test_deep_nesting_is_a_syntax_error(text):
+    with pytest.raises(FormulaSyntaxError, match="nested too deeply"):
+        parse(text)
+
+
+def test_depth_limit_is_generous():
+    parse("(" * (MAX_DEPTH - 1) + "A" + ")" * (MAX_DEPTH - 1))
+
+
+def test_constructors_validate():
+    for bad in [lambda: Atom("x"), lambda: Atom("1a"), lambda: And((A,)), lambda: And((A, B), (1.0,)),
+                lambda: Or((A, B), (1.0, 0.0)), lambda: Compare(Coord(0), "==", 1), lambda: Coord(3),
+                lambda: Compare(Coord(0), "<", float("nan")), lambda: Not("A")]:
+        with pytest.raises(ValueError):
+            bad()
+
+
+# ----------------------------------------------------------------------------- round trip
+@SETTINGS
+@given(formulas(names=("A", "B", "G", "F", "U", "T", "R", "D", "O_1"), max_leaves=10))
+def test_str_parse_round_trip(f):
+    assert parse(str(f)) == f
+    assert parse(str(f.nnf())) == f.nnf()
+
+
+# ----------------------------------------------------------------------------- fuzzing
+def _only_syntax_errors(text):
+    try:
+        parse(text)
+    except FormulaSyntaxError as err:
+        str(err)  # the message renders
+        assert 1 <= err.line and 1 <= err.column
+
+
+@SETTINGS
+@given(st.text(max_size=60))
+def test_fuzz_text(text):
+    _only_syntax_errors(text)
+
+
+@SETTINGS
+@given(st.binary(max_size=60))
+def test_fuzz_bytes(data):
+    _only_syntax_errors(data)
+
+
+ALPHABET = list("()!&|@<>=-+.~^ \n\tFGUTRDxyzABC0123456789e,") + ["=>", "dist(", "true", "not ", " and ", "@2"]
+
+
+@SETTINGS
+@given(formulas(max_leaves=8), st.integers(0, 2**32 - 1))
+def test_fuzz_mutated_formulas(f, seed):
+    rng = random.Random(seed)
+    text = list(str(f))
+    for _ in range(rng.randint(1, 4)):
+        i = rng.randrange(len(text) + 1)
+        op = rng.random()
+        if op < 0.4 and text:
+            del text[min(i, len(text) - 1)]
+        elif op < 0.7:
+            text.insert(i, rng.choice(ALPHABET))
+        elif text:
+            text[min(i, len(text) - 1)] = rng.choice(ALPHABET)
+    _only_syntax_errors("".join(text))
+
+
+@SETTINGS
+@given(st.lists(st.sampled_from(ALPHABET), max_size=25))
+def test_fuzz_grammar_soup(pieces):
+    _only_syntax_errors("".join(pieces))
