@@ -215,3 +215,47 @@ def test_async_vector_env_after_parent_gl(context: str) -> None:
     except subprocess.TimeoutExpired:
         pytest.fail(f"AsyncVectorEnv(context={context!r}) hung after the parent created a GL context")
     assert out.returncode == 0 and "OK" in out.stdout, out.stderr[-3000:]
+
+
+def test_train_reagent_through_the_env() -> None:
+    """PI^BB (seed 0) trains ur5e-reagent via the env as a black box, through B.
+
+    The samples of an update run through a SyncVectorEnv (reset, one step);
+    the optimizer sees only the rewards. Budget: at most 25 updates (measured:
+    satisfied after about 10, ~1 s per update on 2 cores); the learned path goes
+    through B, not A, never enters O, touches nothing, and is tracked within
+    TRACKING_BOUND.
+    """
+    from pibb_tl.pibb import PIBB
+
+    task = load_task(TASK)
+    s = task.pibb
+    M = int(s["samples"])
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make(ID, task=TASK)] * M)
+    evaluator = UR5eDMPEnv(task=TASK)
+    opt = PIBB(
+        task.n_params, lambda_init=s["lambda_init"], lambda_min=s["lambda_min"],
+        samples=M, eliteness=s["eliteness"], seed=0,
+    )
+    info: dict = {}
+    try:
+        for _ in range(25):
+            thetas = opt.ask()
+            envs.reset(seed=0)
+            _, reward, terminated, _, _ = envs.step(thetas)
+            assert terminated.all()
+            opt.tell(thetas, -np.asarray(reward))
+            evaluator.reset(seed=0)
+            info = evaluator.step(opt.mean)[-1]  # the mean (the brief called it `theta`)
+            if info["satisfied"] and info["contacts"] == 0:
+                break
+    finally:
+        envs.close()
+        evaluator.close()
+    assert info["satisfied"], info["robustness"]
+    Y = info["trajectory"]
+    assert task.regions["B"].signed_distance(Y).min() < 0  # through B
+    assert task.regions["A"].signed_distance(Y).min() > 0  # not A
+    assert task.regions["O"].signed_distance(Y).min() > 0  # never in O
+    assert info["contacts"] == 0 and not info["unreachable"]
+    assert info["tracking_error_max"] < TRACKING_BOUND
