@@ -12,6 +12,8 @@ from functools import reduce
 import numpy as np
 
 
+# Running min/max use fmin/fmax: inputs are checked finite, and their accumulate skips the
+# NaN bookkeeping of minimum/maximum (about 1.4x faster).
 def _suffix(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
     # ufunc.accumulate runs forward; a suffix reduction is a forward one on the reversed signal.
     return ufunc.accumulate(x[:, ::-1], axis=1)[:, ::-1]
@@ -47,12 +49,12 @@ def or_(xs: list[np.ndarray], wb: np.ndarray | None) -> np.ndarray:
 
 def eventually_sig(x: np.ndarray) -> np.ndarray:
     """``r_t = max_{t' >= t} x_t'``."""
-    return _suffix(np.maximum, x)
+    return _suffix(np.fmax, x)
 
 
 def always_sig(x: np.ndarray) -> np.ndarray:
     """``r_t = min_{t' >= t} x_t'``."""
-    return _suffix(np.minimum, x)
+    return _suffix(np.fmin, x)
 
 
 def eventually_v0(x: np.ndarray) -> np.ndarray:
@@ -92,7 +94,7 @@ def until_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     """``r_0 = max_t' min(psi_t', min_{t'' < t'} phi_t'')``; the empty prefix min is ``rho_max``."""
     prefix = np.empty_like(phi)
     prefix[:, 0] = rho_max
-    np.minimum.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
+    np.fmin.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
     return np.minimum(psi, prefix).max(axis=1)
 
 
@@ -100,13 +102,14 @@ def _then_terms(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     # m_t = min(phi_t, max_{t' > t} psi_t'): phi at t, psi strictly later (-rho_max if none).
     later = np.empty_like(psi)
     later[:, -1] = -rho_max
-    later[:, :-1] = _suffix(np.maximum, psi[:, 1:])
+    # suffix max of psi[1:], written reversed straight into later[:, :-1]
+    np.fmax.accumulate(psi[:, :0:-1], axis=1, out=later[:, -2::-1])
     return np.minimum(phi, later)
 
 
 def then_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     """``r_t = max(r_{t+1}, min(phi_t, max_{t'>t} psi_t'))``, ``r_{T-1} = -rho_max``, as accumulates."""
-    return _suffix(np.maximum, _then_terms(phi, psi, rho_max))
+    return _suffix(np.fmax, _then_terms(phi, psi, rho_max))
 
 
 def then_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:

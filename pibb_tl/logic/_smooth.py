@@ -91,7 +91,7 @@ def _win(z: np.ndarray, full: bool) -> np.ndarray:
 
 def _row_max(z: np.ndarray, full: bool) -> np.ndarray:
     """Max of each window, shape (M, S, 1): the suffix max for ``full``, else the row max."""
-    c = np.maximum.accumulate(z[:, ::-1], axis=1)[:, ::-1] if full else z.max(axis=1, keepdims=True)
+    c = np.fmax.accumulate(z[:, ::-1], axis=1)[:, ::-1] if full else z.max(axis=1, keepdims=True)
     return c[:, :, None]
 
 

@@ -27,6 +27,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import _exact, _smooth
+from ..regions import Box, Cylinder, Sphere
 from .syntax import (
     Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula, Implies, Not, Or,
     Release, Then, ThenDual, Top, Until,
@@ -56,6 +57,38 @@ ERR_REGION_DIM = "region {name!r} is {dim}-D but Y has D={D} columns"
 ERR_FORMULA = "expected a Formula; got {value!r}"
 
 _Step = tuple[Callable[..., np.ndarray], tuple[int, ...]]
+_LEAVES = (Top, Bottom, Atom, Compare)
+
+
+def _region_reach(region: Any) -> float:
+    """``K`` with ``|sd(y)| <= |y| + K`` for every point ``y`` (inf for an unknown shape).
+
+    Outside, ``sd(y) <= |y - c| <= |y| + |c|`` (the centre is inside); inside,
+    ``-sd(y) <= R``, the distance from the centre to the farthest surface point.
+    """
+    if isinstance(region, Sphere):
+        R = region.radius
+    elif isinstance(region, Box):
+        R = math.hypot(*region.half_size)
+    elif isinstance(region, Cylinder):
+        R = math.hypot(region.radius, region.half_height or 0.0)
+    else:
+        return math.inf
+    return math.hypot(*region.center) + R
+
+
+class _Env:
+    """Per-call state handed to every step: the trajectories and the leaf clipping."""
+
+    __slots__ = ("Y", "clip")
+
+    def __init__(self, Y: np.ndarray, clip: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.Y = Y
+        self.clip = clip
+
+
+def _identity(x: np.ndarray) -> np.ndarray:
+    return x
 
 
 def _parameter(value: Any, name: str) -> float:
@@ -79,6 +112,8 @@ class _Compiler:
         self.index: dict[tuple, int] = {}
         self.region_dims: dict[str, int] = {}
         self.columns: dict[int, str] = {}  # axis -> a predicate reading it, for the error message
+        # |predicate value| <= sqrt(D) max|Y| + reach; below rho_max no clipping is needed
+        self.reach = 0.0
 
     def emit(self, key: tuple, fn: Callable[..., np.ndarray], args: tuple[int, ...] = ()) -> int:
         if key not in self.index:
@@ -87,47 +122,52 @@ class _Compiler:
         return self.index[key]
 
     # -- leaves --------------------------------------------------------------------
-    def clip(self, x: np.ndarray) -> np.ndarray:
-        return np.minimum(np.maximum(x, -self.rho_max), self.rho_max)
-
     def signed_distance(self, name: str) -> int:
         region = self.regions[name]
         self.region_dims[name] = int(getattr(region, "dimension", 0) or 0)
-        return self.emit(("sd", name), lambda Y, _r=region: _r.signed_distance(Y))
+        self.reach = max(self.reach, _region_reach(region))
+        return self.emit(("sd", name), lambda env, _r=region: _r.signed_distance(env.Y))
 
-    def leaf(self, f: Formula) -> int:
-        rho_max, clip = self.rho_max, self.clip
+    def leaf(self, f: Formula, negate: bool) -> int:
+        """Predicate signal, or its negation fused in (one numpy op less for ``!O``)."""
+        key = ("sig", Not(f) if negate else f)
         if isinstance(f, (Top, Bottom)):
-            value = rho_max if isinstance(f, Top) else -rho_max
-            return self.emit(("sig", f), lambda Y: np.full(Y.shape[:2], value))
+            value = self.rho_max if isinstance(f, Top) != negate else -self.rho_max
+            return self.emit(key, lambda env: np.full(env.Y.shape[:2], value))
         if isinstance(f, Atom):
             sd = self.signed_distance(f.name)
-            return self.emit(("sig", f), lambda Y, d: clip(-d), (sd,))
+            if negate:
+                return self.emit(key, lambda env, d: env.clip(d), (sd,))
+            return self.emit(key, lambda env, d: env.clip(-d), (sd,))
         assert isinstance(f, Compare)
-        sign = 1.0 if f.op in (">", ">=") else -1.0  # robustness sign * (term - value)
+        sign = 1.0 if f.op in (">", ">=") else -1.0  # robustness = sign * (term - value)
+        sign = -sign if negate else sign
         c = f.value
+        self.reach = max(self.reach, abs(c))
         if isinstance(f.term, Coord):
             axis = f.term.axis
             self.columns.setdefault(axis, str(f))
-            return self.emit(("sig", f), lambda Y: clip(sign * (Y[:, :, axis] - c)))
+            return self.emit(key, lambda env: env.clip(sign * (env.Y[:, :, axis] - c)))
         sd = self.signed_distance(f.term.name)
-        return self.emit(("sig", f), lambda Y, d: clip(sign * (np.maximum(d, 0.0) - c)), (sd,))
+        self.reach = max(self.reach, abs(c) + _region_reach(self.regions[f.term.name]))
+        return self.emit(key, lambda env, d: env.clip(sign * (np.maximum(d, 0.0) - c)), (sd,))
 
     # -- nodes ---------------------------------------------------------------------
     def node(self, f: Formula, sig: bool) -> int:
         key = ("sig" if sig else "v0", f)
         if key in self.index:
             return self.index[key]
-        if isinstance(f, (Top, Bottom, Atom, Compare)):
-            r = self.leaf(f)
-            return r if sig else self.emit(key, lambda Y, x: x[:, 0], (r,))
+        leaf = f.arg if isinstance(f, Not) and isinstance(f.arg, _LEAVES) else f
+        if isinstance(leaf, _LEAVES):
+            r = self.leaf(leaf, leaf is not f)
+            return r if sig else self.emit(key, lambda env, x: x[:, 0], (r,))
         if isinstance(f, Not):
-            return self.emit(key, lambda Y, x: -x, (self.node(f.arg, sig),))
+            return self.emit(key, lambda env, x: -x, (self.node(f.arg, sig),))
         if isinstance(f, (And, Or)):
             return self.nary(f, key, sig)
         if isinstance(f, Implies):
             args = (self.node(f.left, sig), self.node(f.right, sig))
-            return self.emit(key, lambda Y, a, b: np.maximum(-a, b), args)
+            return self.emit(key, lambda env, a, b: np.maximum(-a, b), args)
         if isinstance(f, (Eventually, Always)):
             return self.emit(key, self.unary_kernel(f, sig), (self.node(f.arg, True),))
         if isinstance(f, (Until, Then, Release, ThenDual)):
@@ -141,14 +181,14 @@ class _Compiler:
         is_and = isinstance(f, And)
         if not self.smooth:
             agg = _exact.and_ if is_and else _exact.or_
-            return self.emit(key, lambda Y, *xs: agg(list(xs), wb), args)
+            return self.emit(key, lambda env, *xs: agg(list(xs), wb), args)
         k = self.k1 if is_and else self.k2
         soft = _smooth.smin if is_and else _smooth.smax
         if wb is None:
-            return self.emit(key, lambda Y, *xs: soft(np.stack(xs), k), args)
+            return self.emit(key, lambda env, *xs: soft(np.stack(xs), k), args)
         weigh = _exact.weigh_and if is_and else _exact.weigh_or
         # Weighted under smoothing: a_i / o_i elementwise (exact, monotone), then smin / smax.
-        return self.emit(key, lambda Y, *xs: soft(weigh(list(xs), wb), k), args)
+        return self.emit(key, lambda env, *xs: soft(weigh(list(xs), wb), k), args)
 
     def unary_kernel(self, f: Formula, sig: bool) -> Callable[..., np.ndarray]:
         is_f = isinstance(f, Eventually)
@@ -156,19 +196,19 @@ class _Compiler:
             k = self.k2 if is_f else self.k1
             fn = {(True, True): _smooth.eventually_sig, (True, False): _smooth.eventually_v0,
                   (False, True): _smooth.always_sig, (False, False): _smooth.always_v0}[is_f, sig]
-            return lambda Y, x: fn(x, k)
+            return lambda env, x: fn(x, k)
         fn = {(True, True): _exact.eventually_sig, (True, False): _exact.eventually_v0,
               (False, True): _exact.always_sig, (False, False): _exact.always_v0}[is_f, sig]
-        return lambda Y, x: fn(x)
+        return lambda env, x: fn(x)
 
     def binary_kernel(self, f: Formula, sig: bool) -> Callable[..., np.ndarray]:
         name = {Until: "until", Then: "then", Release: "release", ThenDual: "thendual"}[type(f)]
         if self.smooth:
             fn = partial(getattr(_smooth, name), k1=self.k1, k2=self.k2, rho_max=self.rho_max, full=sig)
-            return lambda Y, a, b: fn(a, b)
+            return lambda env, a, b: fn(a, b)
         fn = getattr(_exact, f"{name}_{'sig' if sig else 'v0'}")
         rho_max = self.rho_max
-        return lambda Y, a, b: fn(a, b, rho_max)
+        return lambda env, a, b: fn(a, b, rho_max)
 
 
 def _check_regions(formula: Formula, regions: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -185,8 +225,23 @@ def _check_regions(formula: Formula, regions: Mapping[str, Any] | None) -> Mappi
     return regions
 
 
-def _batch(Y: Any) -> tuple[np.ndarray, bool]:
-    """``Y`` as a float (M, T, D) array, and whether it was a single (T, D) trajectory."""
+def _straight_line(steps: list[_Step]) -> Callable[[_Env], np.ndarray]:
+    """The tape as one generated function ``r0 = s0(env); r1 = s1(env, r0); ...; return rN``.
+
+    Generated straight-line code costs ~0.1 us a step against ~0.45 us for an
+    interpreting loop: a tenth of the whole evaluation for case 1.
+    """
+    lines = ["def run(env):"]
+    for i, (_, args) in enumerate(steps):
+        lines.append(f"    r{i} = s{i}(env{''.join(f', r{a}' for a in args)})")
+    lines.append(f"    return r{len(steps) - 1}")
+    namespace = {f"s{i}": fn for i, (fn, _) in enumerate(steps)}
+    exec("\n".join(lines), namespace)  # noqa: S102 - our own text, names only
+    return namespace["run"]
+
+
+def _batch(Y: Any) -> tuple[np.ndarray, bool, float]:
+    """``Y`` as a float (M, T, D) array, whether it was one (T, D) trajectory, and ``max |Y|``."""
     try:
         Y = np.asarray(Y, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -198,9 +253,10 @@ def _batch(Y: Any) -> tuple[np.ndarray, bool]:
         raise ValueError(ERR_NDIM.format(shape=Y.shape))
     if 0 in Y.shape:
         raise ValueError(ERR_EMPTY.format(shape=Y.shape[1:] if single else Y.shape))
-    if not np.isfinite(Y).all():
+    ymax = float(np.abs(Y).max())  # NaN and inf propagate into the max: one check for both
+    if not math.isfinite(ymax):
         raise ValueError(ERR_NAN.format(count=int(np.size(Y) - np.isfinite(Y).sum())))
-    return Y, single
+    return Y, single, ymax
 
 
 def compile_formula(
@@ -249,12 +305,17 @@ def compile_formula(
     tree = formula.nnf() if smooth else formula
     comp = _Compiler(bound, bool(smooth), k1v, k2v, rho)
     out = comp.node(tree, signal)
-    steps = comp.steps[: out + 1]
+    run = _straight_line(comp.steps[: out + 1])
     columns = sorted(comp.columns.items())
     region_dims = sorted(comp.region_dims.items())
 
+    rho, reach = comp.rho_max, comp.reach
+
+    def clip(x: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(x, -rho), rho)
+
     def evaluate(Y: Any) -> Any:
-        Y, single = _batch(Y)
+        Y, single, ymax = _batch(Y)
         D = Y.shape[2]
         for axis, pred in columns:
             if axis >= D:
@@ -262,10 +323,10 @@ def compile_formula(
         for name, dim in region_dims:
             if dim and dim != D:
                 raise ValueError(ERR_REGION_DIM.format(name=name, dim=dim, D=D))
-        regs: list[np.ndarray] = []
-        for fn, args in steps:
-            regs.append(fn(Y, *[regs[i] for i in args]))
-        result = regs[out]
+        # Coordinate planes made contiguous once: every x/y/z slice below is then a contiguous array.
+        planes = np.ascontiguousarray(Y.transpose(2, 0, 1)).transpose(1, 2, 0)
+        env = _Env(planes, clip if math.sqrt(D) * ymax + reach > rho else _identity)
+        result = run(env)
         if single:
             return result[0] if signal else float(result[0])
         return result
