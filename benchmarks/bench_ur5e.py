@@ -38,11 +38,17 @@ def _best(fn, repeats: int) -> float:
     return best
 
 
-def bench_episode(task: str, episodes: int) -> list[tuple[str, str, str]]:
+def bench_episode(
+    task: str, episodes: int, theta: np.ndarray | None = None, label: str = "random theta (std 20)"
+) -> list[tuple[str, str, str]]:
+    """Episodes of ``theta`` (or random thetas) against raw mj_step of the same count."""
     env = UR5eDMPEnv(task=task)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    thetas = rng.normal(0.0, 20.0, (episodes, env.n_params))
+    if theta is None:
+        thetas = rng.normal(0.0, 20.0, (episodes, env.n_params))
+    else:
+        thetas = np.repeat(np.asarray(theta, float)[None], episodes, axis=0)
     n_phys = (env.task.n_steps - 1) * env.tracker.n_substeps
 
     def episodes_fn() -> None:
@@ -64,15 +70,20 @@ def bench_episode(task: str, episodes: int) -> list[tuple[str, str, str]]:
     infos = [env.step(th)[-1] for th in thetas[:5]]
     env.close()
     free = [i for i in infos if i["contacts"] == 0]
+    contacts = sum(i["contacts"] > 0 for i in infos)
     rows = [
-        ("episode wall time", f"{t_ep * 1e3:.2f} ms", f"{env.task.n_steps} control steps, {n_phys} physics steps"),
-        ("raw mj_step, same steps", f"{t_raw * 1e3:.2f} ms", f"{t_raw / n_phys * 1e6:.2f} us per mj_step"),
-        ("ratio episode / raw", f"{t_ep / t_raw:.2f}x", "target <= 2x"),
+        (
+            f"episode wall time, {label}",
+            f"{t_ep * 1e3:.2f} ms",
+            f"{env.task.n_steps} control steps, {n_phys} physics steps; {contacts}/{len(infos)} with arm-obstacle contact",
+        ),
+        ("raw mj_step, same steps (arm free)", f"{t_raw * 1e3:.2f} ms", f"{t_raw / n_phys * 1e6:.2f} us per mj_step"),
+        (f"ratio episode / raw, {label}", f"{t_ep / t_raw:.2f}x", "target <= 2x (contacts make mj_step itself dearer)"),
     ]
     if free:
         rows.append(
             (
-                "tracking error (contact-free random episodes)",
+                f"tracking error, {label} (contact-free episodes)",
                 f"max {max(i['tracking_error_max'] for i in free) * 1e3:.2f} mm",
                 f"mean {np.mean([i['tracking_error_mean'] for i in free]) * 1e3:.2f} mm",
             )
@@ -80,7 +91,7 @@ def bench_episode(task: str, episodes: int) -> list[tuple[str, str, str]]:
     return rows
 
 
-def bench_train(task: str, updates: int | None) -> list[tuple[str, str, str]]:
+def bench_train(task: str, updates: int | None) -> tuple[list[tuple[str, str, str]], np.ndarray]:
     from pibb_tl.pibb import PIBB
 
     env0 = UR5eDMPEnv(task=task)
@@ -115,7 +126,7 @@ def bench_train(task: str, updates: int | None) -> list[tuple[str, str, str]]:
             f"satisfied={info['satisfied']} rho={info['robustness']:.4f} "
             f"tracking max {info['tracking_error_max'] * 1e3:.2f} mm, contacts {info['contacts']}; target <= 60 s",
         )
-    ]
+    ], opt.mean.copy()
 
 
 def main() -> None:
@@ -127,7 +138,9 @@ def main() -> None:
     args = p.parse_args()
     rows = bench_episode(args.task, args.episodes)
     if args.train:
-        rows += bench_train(args.task, args.updates)
+        train_rows, theta = bench_train(args.task, args.updates)
+        rows += bench_episode(args.task, args.episodes, theta, "learned theta")
+        rows += train_rows
     print(f"| measure ({os.cpu_count()} CPUs, mujoco {mujoco.__version__}) | value | notes |")
     print("|---|---|---|")
     for r in rows:
