@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# headless rendering: must be set before mujoco is first imported (pytest imports
+# every test module at collection, so each module of the suite sets it)
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import warnings
 
 import gymnasium as gym

@@ -29,11 +29,11 @@ TRACKING_BOUND = 5e-3
 
 
 def _gl_available() -> bool:
+    """Offscreen GL works (probed in a subprocess: a failing backend may abort)."""
+    probe = "import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); r.close()"
     try:
-        r = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
-        r.close()
-        return True
-    except Exception:
+        return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=60).returncode == 0
+    except (subprocess.SubprocessError, OSError):
         return False
 
 
