@@ -58,7 +58,9 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, fragment):
 
 def test_malformed_task_file_and_bad_formula_exit_2(tmp_path):
     bad_key = tmp_path / "bad_key.toml"
-    bad_key.write_text('name = "x"\ndimension = 2\nstart = [0.0]\n')
+    bad_key.write_text(
+        'name = "x"\ndimension = 2\nstart = [0.0]\ngoal = [1.0, 1.0]\nduration = 1.0\ndt = 0.01\nformula = "true"\n'
+    )
     proc = _run("train", str(bad_key), cwd=tmp_path)
     assert proc.returncode == EXIT_BAD_INPUT and "Traceback" not in proc.stderr
     assert "bad_key.toml: key 'start'" in proc.stderr
