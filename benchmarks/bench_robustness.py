@@ -172,10 +172,57 @@ def print_table(rows: list[dict]) -> None:
     print("speed-up = rtamt / ours, exact robustness; max|diff| = largest |ours - rtamt| at t = 0.")
 
 
+# ----------------------------------------------------------------------------- k1/k2 measurement
+def _pibb_case1(k: float, seed: int, max_updates: int = 200) -> tuple[int | None, int | None, float]:
+    """PI^BB (paper defaults) on case 1 with cost ``max(0, -rho~)``.
+
+    Returns the first update after which the mean trajectory satisfies the
+    task (exact robustness > 0), the first after which its smoothed cost is 0
+    (SPEC's convergence), and the wall time to the latter (or to the budget).
+    """
+    from pibb_tl.dmp import DMP
+    from pibb_tl.pibb import PIBB
+
+    t0 = time.perf_counter()
+    dmp = DMP(start=(0.0, 0.0), goal=(1.0, 1.0), duration=1.0, dt=0.01)
+    f = parse(CASES[0].ours)
+    smooth = f.compile(regions=CASE1, smooth=True, k1=k, k2=k)
+    exact = f.compile(regions=CASE1)
+    opt = PIBB(dmp.n_params, seed=seed)
+    satisfied = None
+    for update in range(1, max_updates + 1):
+        thetas = opt.ask()
+        opt.tell(thetas, np.maximum(0.0, -smooth(dmp.positions(thetas))))
+        mean_path = dmp.positions(opt.mean[None])
+        if satisfied is None and exact(mean_path)[0] > 0:
+            satisfied = update
+        if smooth(mean_path)[0] >= 0:
+            return satisfied, update, time.perf_counter() - t0
+    return satisfied, None, time.perf_counter() - t0
+
+
+def k_sweep(ks=(5, 10, 20, 30, 50, 75, 100, 200), seeds=range(10)) -> None:
+    print(f"PI^BB on case 1, paper defaults, {len(seeds)} seeds, budget 200 updates, cost max(0, -rho~)")
+    print(f"{'k1 = k2':>8} {'satisfied':>10} {'median upd':>11} {'converged':>10} {'median upd':>11} {'median s':>9}")
+    for k in ks:
+        runs = [_pibb_case1(float(k), seed) for seed in seeds]
+        sat = [r[0] for r in runs if r[0] is not None]
+        conv = [r[1] for r in runs if r[1] is not None]
+        med = lambda v: f"{np.median(v):.0f}" if v else "-"  # noqa: E731
+        secs = float(np.median([r[2] for r in runs]))
+        print(f"{k:>8} {len(sat):>6}/{len(runs):<3} {med(sat):>11} {len(conv):>6}/{len(runs):<3} {med(conv):>11} {secs:>9.3f}")
+    print("satisfied: exact robustness of the mean > 0; converged: smoothed cost of the mean = 0 (SPEC)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--k-sweep", action="store_true",
+                    help="measure PI^BB on case 1 for several k1 = k2 (10 seeds each) instead")
     args = ap.parse_args(argv)
+    if args.k_sweep:
+        k_sweep()
+        return 0
     try:
         import rtamt  # noqa: F401
     except ImportError:

@@ -36,9 +36,9 @@ from .syntax import (
 __all__ = ["DEFAULT_K1", "DEFAULT_K2", "DEFAULT_RHO_MAX", "compile_formula", "evaluate"]
 
 #: soft-min sharpness; measured on case 1, see docs/grammar.md
-DEFAULT_K1 = 50.0
+DEFAULT_K1 = 75.0
 #: soft-max sharpness; measured on case 1, see docs/grammar.md
-DEFAULT_K2 = 50.0
+DEFAULT_K2 = 75.0
 DEFAULT_RHO_MAX = 1e3
 #: largest accepted k or rho_max; keeps every masked product far from overflow
 MAX_PARAMETER = 1e12
