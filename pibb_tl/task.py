@@ -64,7 +64,7 @@ _COST_KEYS = {"mode", "margin"}
 #: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
 PIBB_KEYS = {
     "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
-    "max_updates", "max_rollouts", "converge_updates", "seed", "restarts",
+    "max_updates", "max_rollouts", "converge_updates", "seed", "restarts", "patience",
 }
 
 _ERR_UNKNOWN_KEY = "unknown key (allowed: {allowed})"
@@ -432,7 +432,7 @@ class _TaskReader:
             if key == "lambda_max" and value is None:
                 continue
             if key in ("samples", "eliteness", "max_updates", "max_rollouts", "converge_updates",
-                       "seed", "restarts"):
+                       "seed", "restarts", "patience"):
                 if not isinstance(value, int) or isinstance(value, bool) or value < (0 if key == "seed" else 1):
                     raise self.fail(f"pibb.{key}", f"must be a positive integer, got {value!r}")
             else:
