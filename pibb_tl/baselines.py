@@ -268,7 +268,7 @@ def optimize_cmaes(
     with rng:
         es = cma.CMAEvolutionStrategy(x0.copy(), s0, opts)
 
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
 
     history = PIBBHistory()
     best_cost, best_theta = math.inf, x0.copy()

@@ -87,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
                          "DIR/results.md, DIR/runs.json and the figures.")
     rep.add_argument("--seeds", type=int, default=20, help="number of seeds (default 20)")
     rep.add_argument("--out", type=Path, default=Path("docs/reproduction"), help="output folder")
-    rep.add_argument("--max-updates", type=int, default=200, help="update budget per run")
+    rep.add_argument("--max-updates", type=int, default=1000, help="update budget per run")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 

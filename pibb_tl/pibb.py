@@ -670,7 +670,7 @@ class PIBB:
         if ckpt is not None and ckpt.exists():
             self._restore(PIBB.load(ckpt), ckpt)
 
-        from tqdm.auto import tqdm
+        from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
 
         bar = tqdm(
             total=max_updates,
@@ -700,10 +700,9 @@ class PIBB:
                 rollback_state = self._rng.bit_generator.state
                 thetas = self.ask()
                 costs = self._evaluate(cost_fn, thetas, update)
-                new_mean = pibb_update(
-                    self._mean, thetas, costs,
-                    eliteness=self._eliteness, lambda_min=self._lambda_min, lambda_max=self._lambda_max,
-                )[0]
+                # The new mean alone (tell() does the full update with the
+                # covariance); the same expression as in pibb_update, so equal.
+                new_mean = pibb_weights(costs, self._eliteness) @ thetas
                 mean_cost = float(self._evaluate(cost_fn, new_mean[None, :], update)[0])
                 self.tell(thetas, costs, mean_cost=mean_cost)
                 rollback_state = None

@@ -97,9 +97,9 @@ def _direct_run(experiment: str, optimizer: str, task: Task, cost_fn, seed: int,
     )
 
 
-def run_experiments(seeds: Sequence[int], *, max_updates: int = 200, progress: bool = True) -> list[Run]:
+def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: bool = True) -> list[Run]:
     """Run every experiment of the reproduction for ``seeds``."""
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
 
     case1 = load_task("case1").replace(**{"cost.mode": "satisfy"})
     jobs: list[tuple[str, str, Callable[[int], Run]]] = []
@@ -235,7 +235,7 @@ def _figures(runs: Sequence[Run], out: Path) -> list[Path]:
     return paths
 
 
-def reproduce(seeds: int = 20, out_dir: str | Path = "docs/reproduction", *, max_updates: int = 200,
+def reproduce(seeds: int = 20, out_dir: str | Path = "docs/reproduction", *, max_updates: int = 1000,
               progress: bool = True) -> Path:
     """Run everything for seeds ``0..seeds-1`` and write the report; returns ``results.md``."""
     seed_list = list(range(seeds))

@@ -5,7 +5,7 @@ choice of default):
 
 ``reliable`` (the default of :func:`train` and ``pibb-tl train``)
     Margin cost ``J = max(0, m - rho~)`` with ``m = 0.1`` and several
-    independent PI^BB restarts (default 4, seeds spawned from the run's seed);
+    independent PI^BB restarts (default 8, seeds spawned from the run's seed);
     the restart whose final mean has the highest smoothed robustness wins
     (satisfying restarts first). The margin keeps PI^BB improving after the
     first satisfying trajectory, so the weights of an ``or`` decide the route
@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 METHODS = ("reliable", "paper")
-DEFAULT_RESTARTS = 4
+DEFAULT_RESTARTS = 8
 DEFAULT_MAX_UPDATES = 200
 #: Margin-mode stopping rule: a restart stops once its best mean cost has not
 #: improved by more than ``min_improvement`` in ``patience`` updates.
