@@ -613,6 +613,7 @@ class PIBB:
         checkpoint_every: int = 5,
         progress: bool = True,
         callback: Callable[[PIBB], bool | None] | None = None,
+        description: str = "PI^BB update",
     ) -> PIBBResult:
         """Run PI^BB until converged or out of budget.
 
@@ -642,6 +643,8 @@ class PIBB:
             Show a tqdm bar on stderr (update, best cost, mean cost).
         callback : callable, optional
             ``callback(pibb)`` after every update; returning ``True`` stops.
+        description : str, default "PI^BB update"
+            Label of the progress bar.
 
         Returns
         -------
@@ -675,7 +678,7 @@ class PIBB:
         bar = tqdm(
             total=max_updates,
             initial=min(self._updates, max_updates),
-            desc="PI^BB update",
+            desc=description,
             unit="upd",
             file=sys.stderr,
             disable=not progress,

@@ -434,6 +434,7 @@ def _run_restart(
         checkpoint=checkpoint,
         progress=progress,
         callback=plateau_rule(settings.patience, DEFAULT_MIN_IMPROVEMENT),
+        description=f"{task.name} restart {index + 1}/{settings.restarts}",
     )
     curve = [float(c) for c in result.history.mean_cost]
     first = _first_satisfied_update(task, result.history.mean)
