@@ -449,34 +449,39 @@ class Implies(_Binary):
         return Or((self.left._nnf(True), self.right._nnf(False)))
 
 
+class _Temporal(_Binary):
+    """A binary temporal operator; its negation is its dual with both operands negated."""
+
+    __slots__ = ()
+    _dual_name = ""
+
+    def _nnf(self, negate: bool) -> Formula:
+        cls = globals()[self._dual_name] if negate else type(self)
+        return cls(self.left._nnf(negate), self.right._nnf(negate))
+
+
 @dataclass(frozen=True)
-class Until(_Binary):
+class Until(_Temporal):
     """``left U right``: ``max_{t'>=t} min(right_t', min_{t<=t''<t'} left_t'')``."""
 
     left: Formula
     right: Formula
     _symbol = "U"
-
-    def _nnf(self, negate: bool) -> Formula:
-        cls = Release if negate else Until
-        return cls(self.left._nnf(negate), self.right._nnf(negate))
+    _dual_name = "Release"
 
 
 @dataclass(frozen=True)
-class Release(_Binary):
+class Release(_Temporal):
     """``left R right``: ``min_{t'>=t} max(right_t', max_{t<=t''<t'} left_t'')``; ``!(a U b) = !a R !b``."""
 
     left: Formula
     right: Formula
     _symbol = "R"
-
-    def _nnf(self, negate: bool) -> Formula:
-        cls = Until if negate else Release
-        return cls(self.left._nnf(negate), self.right._nnf(negate))
+    _dual_name = "Until"
 
 
 @dataclass(frozen=True)
-class Then(_Binary):
+class Then(_Temporal):
     """``left T right``: ``max_{t'>=t} min(right_t', max_{t<=t''<t'} left_t'')``.
 
     ``left`` holds at least once strictly before ``right`` holds.
@@ -485,23 +490,17 @@ class Then(_Binary):
     left: Formula
     right: Formula
     _symbol = "T"
-
-    def _nnf(self, negate: bool) -> Formula:
-        cls = ThenDual if negate else Then
-        return cls(self.left._nnf(negate), self.right._nnf(negate))
+    _dual_name = "ThenDual"
 
 
 @dataclass(frozen=True)
-class ThenDual(_Binary):
+class ThenDual(_Temporal):
     """``left D right``: ``min_{t'>=t} max(right_t', min_{t<=t''<t'} left_t'')``; ``!(a T b) = !a D !b``."""
 
     left: Formula
     right: Formula
     _symbol = "D"
-
-    def _nnf(self, negate: bool) -> Formula:
-        cls = Then if negate else ThenDual
-        return cls(self.left._nnf(negate), self.right._nnf(negate))
+    _dual_name = "Then"
 
 
 class _Unary(Formula):
