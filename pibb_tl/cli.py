@@ -79,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("task", metavar="TASK")
     render.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
     render.add_argument("--out", type=Path, default=Path("video.mp4"), help="mp4 to write (default video.mp4)")
-    render.add_argument("--preset", choices=("fast", "pretty"), default="fast", help="rendering quality")
+    render.add_argument("--preset", choices=("fast", "pretty"), default="fast", help="rendering quality of the MuJoCo scene (UR5e tasks)")
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's 2-D cases over many seeds",
                          description="Train case 1 (wTLTL and conventional cost) and both case 2 variants "
@@ -173,7 +173,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     task = _load_task(args.task)
     theta = _load_theta(args.theta, task.n_params)
-    path = record_video(task, theta, args.out, render_preset=args.preset)
+    # Only the MuJoCo scene has quality presets; the point environment draws with numpy.
+    env_kwargs = {"render_preset": args.preset} if task.robot == "ur5e" else {}
+    path = record_video(task, theta, args.out, **env_kwargs)
     print(path)
     return EXIT_SATISFIED
 

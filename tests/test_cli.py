@@ -83,3 +83,19 @@ def test_theta_of_the_wrong_shape_exits_2(tmp_path, capsys):
     np.save(path, np.full(20, np.nan))
     assert main(["eval", "case1", "--theta", str(path)]) == EXIT_BAD_INPUT
     assert "NaN" in capsys.readouterr().err
+
+
+def test_render_writes_a_readable_mp4(tmp_path, capsys):
+    import imageio.v3 as iio
+
+    from pibb_tl.training import train
+
+    result = train("case2-prefer-b", seed=0, progress=False, restarts=1)
+    theta_path = tmp_path / "theta.npy"
+    np.save(theta_path, result.theta)
+    video = tmp_path / "out" / "case2.mp4"
+    assert main(["render", "case2-prefer-b", "--theta", str(theta_path), "--out", str(video)]) == EXIT_SATISFIED
+    frames = np.stack(list(iio.imiter(video)))
+    # 1 s of motion at the environment's 30 frames/s, plus the first frame
+    assert 25 <= len(frames) <= 40
+    assert frames.std() > 5 and np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 0.1
