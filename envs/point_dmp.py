@@ -70,6 +70,7 @@ class PointDMPEnv(DMPEnvBase):
 
     def _execute(self, planned: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         self._path = planned
+        self._background = None  # refit the view so that the whole path is in the frame
         if self.render_mode == "rgb_array_list":
             self._frames = [self._draw(planned, upto=int(t)) for t in self.frame_steps(len(planned))]
         return planned.copy(), {}
@@ -90,6 +91,8 @@ class PointDMPEnv(DMPEnvBase):
             c = np.asarray(d["center"], float)[:2]
             r = np.asarray(d.get("half_size", [d.get("radius", 0.0)] * 2), float)[:2]
             pts += [c - r, c + r]
+        if self._path is not None:
+            pts += list(np.asarray(self._path, float)[:, :2])
         P = np.array(pts)
         lo, hi = P.min(0), P.max(0)
         span = np.maximum(hi - lo, 1e-6)
