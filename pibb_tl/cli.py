@@ -199,10 +199,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from pibb_tl.logic import FormulaSyntaxError
     from pibb_tl.task import TaskFileError
+    from pibb_tl.training import RunMismatchError
 
     try:
         return _COMMANDS[args.command](args)
-    except (_BadInput, TaskFileError, FormulaSyntaxError) as exc:
+    except (_BadInput, TaskFileError, FormulaSyntaxError, RunMismatchError) as exc:
         print(f"pibb-tl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

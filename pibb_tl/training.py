@@ -39,6 +39,7 @@ __all__ = [
     "TrainSettings",
     "RestartSummary",
     "TrainResult",
+    "RunMismatchError",
     "settings_for",
     "make_cost_function",
     "regions_visited",
@@ -55,6 +56,15 @@ DEFAULT_PATIENCE = 25
 DEFAULT_MIN_IMPROVEMENT = 1e-4
 
 CostFunction = Callable[[np.ndarray], np.ndarray]
+
+_ERR_RUN_MISMATCH = (
+    "{folder} holds checkpoints of a different run ({what} differs: {old!r} there, {new!r} now); "
+    "resume with the same task and settings, or choose another output folder"
+)
+
+
+class RunMismatchError(ValueError):
+    """An output folder's checkpoints belong to a run with other settings."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,6 +298,28 @@ class TrainResult:
         }
 
 
+def _claim_checkpoints(folder: Path, task: Task, settings: TrainSettings) -> None:
+    """Record what run the checkpoints in ``folder`` belong to, or refuse a different one.
+
+    Resuming another run's checkpoints would silently mix two experiments, so
+    the task and the settings are written next to them and compared on resume.
+    """
+    identity = json.loads(json.dumps({"task": task.to_dict(), "settings": dataclasses.asdict(settings)},
+                                     default=_json_default))
+    path = folder / "run.json"
+    if path.is_file():
+        previous = json.loads(path.read_text())
+        for section in ("task", "settings"):
+            for key in sorted(set(previous.get(section, {})) | set(identity[section])):
+                old, new = previous.get(section, {}).get(key), identity[section].get(key)
+                if old != new:
+                    raise RunMismatchError(_ERR_RUN_MISMATCH.format(
+                        folder=folder.parent, what=f"{section}.{key}", old=old, new=new))
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(identity, indent=2) + "\n")
+
+
 def _restart_seeds(seed: int, restarts: int) -> list[int]:
     # Restart 0 uses the run's own seed, so `--restarts 1` reproduces a plain
     # PI^BB run; further restarts draw independent seeds from it.
@@ -366,6 +398,8 @@ def train(
         task = task.replace(**{"cost.mode": settings.cost_mode, "cost.margin": settings.margin})
     cost_fn = make_cost_function(task, backend=backend, workers=workers, seed=seed)
     checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
+    if checkpoint_dir is not None:
+        _claim_checkpoints(checkpoint_dir, task, settings)
     summaries: list[RestartSummary] = []
     start = time.perf_counter()
     try:

@@ -68,3 +68,13 @@ def test_reliable_default_follows_the_larger_weight(variant, preferred, seed):
     assert result.satisfied, result.summary()
     assert result.route[0] == preferred, result.route
     assert result.route[-1] == "G"
+
+
+def test_an_output_folder_refuses_another_runs_checkpoints(tmp_path):
+    from pibb_tl.training import RunMismatchError
+
+    train("case1", method="paper", seed=0, out_dir=tmp_path, progress=False, max_updates=5)
+    with pytest.raises(RunMismatchError, match=r"task.cost differs: .*satisfy):
+        train("case1", seed=0, out_dir=tmp_path, progress=False, max_updates=5)
+    with pytest.raises(RunMismatchError, match="settings.seed differs"):
+        train("case1", method="paper", seed=1, out_dir=tmp_path, progress=False, max_updates=5)
