@@ -74,7 +74,7 @@ def test_an_output_folder_refuses_another_runs_checkpoints(tmp_path):
     from pibb_tl.training import RunMismatchError
 
     train("case1", method="paper", seed=0, out_dir=tmp_path, progress=False, max_updates=5)
-    with pytest.raises(RunMismatchError, match=r"task.cost differs: .*satisfy):
+    with pytest.raises(RunMismatchError, match=r"task.cost differs: .*satisfy"):
         train("case1", seed=0, out_dir=tmp_path, progress=False, max_updates=5)
     with pytest.raises(RunMismatchError, match="settings.seed differs"):
         train("case1", method="paper", seed=1, out_dir=tmp_path, progress=False, max_updates=5)
