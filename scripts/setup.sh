@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
 # Set up pibb-tl on a fresh machine: the system libraries for headless MuJoCo
-# rendering (EGL through Mesa on the CPU) and the package itself, editable.
+# rendering (EGL through Mesa on the CPU) and the package itself, editable, in
+# the virtual environment .venv/ of the checkout (created if missing; system
+# Pythons refuse pip installs, PEP 668). Afterwards: .venv/bin/pibb-tl ...
 #
 #   bash scripts/setup.sh          # the library, plots, CMA-ES baseline
 #   bash scripts/setup.sh test     # ... plus what the tests need
 #   bash scripts/setup.sh dev      # ... plus the benchmarks' comparison libraries
+#
+# PYTHON=python3.12 bash scripts/setup.sh picks the interpreter for the venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extra="${1:-run}"
@@ -32,5 +36,9 @@ else
   echo "setup: not a Debian/Ubuntu system; make sure libEGL and Mesa are installed for MUJOCO_GL=egl" >&2
 fi
 
-python3 -m pip install --quiet --disable-pip-version-check -e "$spec"
-echo "setup: pibb-tl installed ($spec)"
+if [ ! -x .venv/bin/python ]; then
+  "${PYTHON:-python3}" -m venv .venv || {
+    echo "setup: could not create .venv; on Debian/Ubuntu: apt-get install python3-venv" >&2; exit 1; }
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e "$spec"
+echo "setup: pibb-tl installed in .venv ($spec); run .venv/bin/pibb-tl, or source .venv/bin/activate"
