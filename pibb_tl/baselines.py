@@ -38,7 +38,7 @@ from typing import Any, Callable, Iterable, Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pibb_tl.pibb import PIBBHistory, PIBBResult, _trailing_below
+from pibb_tl.pibb import PIBBHistory, PIBBResult, _trailing_below, evaluate_costs
 
 __all__ = ["conventional_cost", "optimize_cmaes", "SignedDistance"]
 
@@ -50,7 +50,6 @@ ERR_NO_CMA = "optimize_cmaes needs the optional dependency pycma: pip install pi
 ERR_INT = "{name} must be an integer >= {low}; got {value!r}"
 ERR_POSITIVE = "{name} must be a positive finite number; got {value!r}"
 ERR_X0 = "theta_init must have shape ({n},) and be finite; got shape {shape}"
-ERR_COST = "cost_fn returned {what} at generation {update}: {detail}"
 ERR_TOL = "tol must be a number (not NaN); got {value!r}"
 
 # pycma treats seed 0 (and None) as "seed from the clock"; shift ours by one.
@@ -155,18 +154,6 @@ class _IsolatedGlobalRNG:
 
 def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _evaluate(cost_fn: Callable[[np.ndarray], ArrayLike], X: np.ndarray, update: int) -> np.ndarray:
-    out = np.asarray(cost_fn(X), dtype=float)
-    if out.shape != (X.shape[0],):
-        raise ValueError(ERR_COST.format(what=f"shape {out.shape}", update=update, detail=f"expected ({X.shape[0]},)"))
-    bad = ~np.isfinite(out)
-    if bad.any():
-        raise ValueError(
-            ERR_COST.format(what="non-finite costs", update=update, detail=f"NaN or inf for rows {np.flatnonzero(bad).tolist()}")
-        )
-    return out
 
 
 def optimize_cmaes(
@@ -297,11 +284,11 @@ def optimize_cmaes(
             update = generations + 1
             with rng:
                 X = np.array(es.ask(), dtype=float)
-            costs = _evaluate(cost_fn, X, update)
+            costs = evaluate_costs(cost_fn, X, update, step="generation")
             with rng:
                 es.tell(list(X), costs.tolist())
             mean = np.array(es.mean, dtype=float)
-            mean_cost = float(_evaluate(cost_fn, mean[None, :], update)[0])
+            mean_cost = float(evaluate_costs(cost_fn, mean[None, :], update, step="generation")[0])
             generations = update
             rollouts += X.shape[0] + 1
             i = int(np.argmin(costs))

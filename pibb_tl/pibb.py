@@ -65,7 +65,7 @@ ERR_THETAS_FINITE = "thetas at update {update} contain NaN or inf"
 ERR_COSTS_SHAPE = "cost at update {update} must have shape ({m},), one cost per sample; got shape {shape}"
 ERR_COSTS_FINITE = "cost at update {update} must be finite; got NaN or inf for samples {rows}"
 ERR_MEAN_COST = "mean_cost at update {update} must be a finite number; got {value!r}"
-ERR_COST_FN = "cost_fn returned {what} at update {update}: {detail}"
+ERR_COST_FN = "cost_fn returned {what} at {step} {update}: {detail}"
 ERR_OPT_INT = "{name} must be an integer >= {low}; got {value!r}"
 ERR_TOL = "tol must be a number (not NaN); got {value!r}"
 ERR_NOT_CHECKPOINT = "{path} is not a PI^BB checkpoint (missing {key!r})"
@@ -197,6 +197,30 @@ def pibb_update(
     cov = (dev * w[:, None]).T @ dev
     new_cov, eig = _boundcovar_eig(cov, lambda_min, lambda_max)
     return w @ th, new_cov, w, eig
+
+
+def evaluate_costs(cost_fn: CostFunction, thetas: np.ndarray, update: int, *, step: str = "update") -> np.ndarray:
+    """``cost_fn(thetas)`` as a float array, or a ValueError naming the ``step`` and ``update``.
+
+    Shared by PI^BB and the CMA-ES baseline: a cost function that returns the
+    wrong shape or NaN/inf is reported where it happened, not deep in numpy.
+    """
+    out = cost_fn(thetas)
+    try:
+        arr = np.asarray(out, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(ERR_COST_FN.format(what=type(out).__name__, step=step, update=update, detail=exc)) from None
+    m, n = thetas.shape
+    if arr.shape != (m,):
+        raise ValueError(ERR_COST_FN.format(
+            what=f"shape {arr.shape}", step=step, update=update,
+            detail=f"expected ({m},), one cost per row of the ({m}, {n}) input"))
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise ValueError(ERR_COST_FN.format(
+            what="non-finite costs", step=step, update=update,
+            detail=f"NaN or inf for rows {np.flatnonzero(bad).tolist()}"))
+    return arr
 
 
 # ------------------------------------------------------------- data classes
@@ -581,25 +605,7 @@ class PIBB:
         return _trailing_below(self._history.mean_cost, tol) >= converge_updates
 
     def _evaluate(self, cost_fn: CostFunction, thetas: np.ndarray, update: int) -> np.ndarray:
-        out = cost_fn(thetas)
-        try:
-            arr = np.asarray(out, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(ERR_COST_FN.format(what=type(out).__name__, update=update, detail=exc)) from None
-        if arr.shape != (thetas.shape[0],):
-            raise ValueError(
-                ERR_COST_FN.format(
-                    what=f"shape {arr.shape}",
-                    update=update,
-                    detail=f"expected ({thetas.shape[0]},), one cost per row of the ({thetas.shape[0]}, {self._n}) input",
-                )
-            )
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            raise ValueError(
-                ERR_COST_FN.format(what="non-finite costs", update=update, detail=f"NaN or inf for rows {np.flatnonzero(bad).tolist()}")
-            )
-        return arr
+        return evaluate_costs(cost_fn, thetas, update)
 
     def optimize(
         self,

@@ -15,15 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 
-JOINTS = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
-ACTUATORS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+from pibb_tl.envs.tracker import ARM_ACTUATORS as ACTUATORS, ARM_JOINTS as JOINTS  # noqa: E402
 LINKS = (
     "base",
     "shoulder_link",
