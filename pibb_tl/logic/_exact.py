@@ -95,7 +95,8 @@ def until_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     prefix = np.empty_like(phi)
     prefix[:, 0] = rho_max
     np.fmin.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
-    return np.minimum(psi, prefix).max(axis=1)
+    np.minimum(psi, prefix, out=prefix)
+    return prefix.max(axis=1)
 
 
 def _then_terms(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
@@ -104,7 +105,7 @@ def _then_terms(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     later[:, -1] = -rho_max
     # suffix max of psi[1:], written reversed straight into later[:, :-1]
     np.fmax.accumulate(psi[:, :0:-1], axis=1, out=later[:, -2::-1])
-    return np.minimum(phi, later)
+    return np.minimum(phi, later, out=later)
 
 
 def then_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
@@ -113,7 +114,17 @@ def then_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
 
 
 def then_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
-    return _then_terms(phi, psi, rho_max).max(axis=1)
+    """``r_0 = max_{t < t'} min(phi_t, psi_t')``, read forward: ``max_t' min(psi_t', max_{t < t'} phi_t)``.
+
+    The same pairs as ``max_t min(phi_t, max_{t' > t} psi_t')`` (min and max are
+    exact, so the value is identical); a forward accumulate needs no reversed view.
+    The empty ``max`` at ``t' = 0`` is ``-rho_max`` (also the value when ``T = 1``).
+    """
+    prefix = np.empty_like(phi)
+    prefix[:, 0] = -rho_max
+    np.fmax.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
+    np.minimum(psi, prefix, out=prefix)
+    return prefix.max(axis=1)
 
 
 # Release and the dual of then are the negated duals, exactly: R(a, b) = -U(-a, -b), D(a, b) = -T(-a, -b).
@@ -122,7 +133,12 @@ def release_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
 
 
 def release_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
-    return -until_v0(-a, -b, rho_max)
+    """``min_t' max(b_t', max_{t'' < t'} a_t'')`` = ``-until_v0(-a, -b)`` exactly, without the negations."""
+    prefix = np.empty_like(a)
+    prefix[:, 0] = -rho_max
+    np.fmax.accumulate(a[:, :-1], axis=1, out=prefix[:, 1:])
+    np.maximum(b, prefix, out=prefix)
+    return prefix.min(axis=1)
 
 
 def thendual_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
@@ -130,4 +146,9 @@ def thendual_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
 
 
 def thendual_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
-    return -then_v0(-a, -b, rho_max)
+    """``min_t' max(b_t', min_{t < t'} a_t)`` = ``-then_v0(-a, -b)`` exactly, without the negations."""
+    prefix = np.empty_like(a)
+    prefix[:, 0] = rho_max
+    np.fmin.accumulate(a[:, :-1], axis=1, out=prefix[:, 1:])
+    np.maximum(b, prefix, out=prefix)
+    return prefix.min(axis=1)

@@ -55,6 +55,18 @@ def smin(X: np.ndarray, k: float, axis: int = 0) -> np.ndarray:
     return np.squeeze(m, axis=axis) - np.log(s) / k
 
 
+def smin_flat(xs: tuple[np.ndarray, ...], k: float) -> np.ndarray:
+    """One soft-min per trajectory over all entries of ``xs`` ((M,) values and (M, T) signals)."""
+    X = np.concatenate([x if x.ndim == 2 else x[:, None] for x in xs], axis=1) if len(xs) > 1 else xs[0]
+    if X.ndim == 1:
+        return X
+    m = X.min(axis=1)
+    Z = np.subtract(X, m[:, None])
+    Z *= -k
+    np.exp(Z, out=Z)
+    return m - np.log(Z.sum(axis=1)) / k
+
+
 def smax(X: np.ndarray, k: float, axis: int = 0) -> np.ndarray:
     """Softmax-weighted mean along ``axis``, shifted by the max (one element: itself)."""
     m = X.max(axis=axis, keepdims=True)

@@ -112,6 +112,8 @@ class _Compiler:
         self.index: dict[tuple, int] = {}
         self.region_dims: dict[str, int] = {}
         self.columns: dict[int, str] = {}  # axis -> a predicate reading it, for the error message
+        self.spheres: list[Sphere] = []
+        self.planes = False  # whether the steps want Y as contiguous coordinate planes
         # |predicate value| <= sqrt(D) max|Y| + reach; below rho_max no clipping is needed
         self.reach = 0.0
 
@@ -126,7 +128,28 @@ class _Compiler:
         region = self.regions[name]
         self.region_dims[name] = int(getattr(region, "dimension", 0) or 0)
         self.reach = max(self.reach, _region_reach(region))
+        if ("sd", name) in self.index:
+            return self.index[("sd", name)]
+        if type(region) is Sphere:
+            # All spheres of the formula share one (K, M, T) distance computation.
+            self.planes = True
+            block = self.sphere_block()
+            i = self.spheres.index(region) if region in self.spheres else len(self.spheres)
+            if i == len(self.spheres):
+                self.spheres.append(region)
+            return self.emit(("sd", name), lambda env, S, _i=i: S[_i], (block,))
+        if isinstance(region, (Box, Cylinder)):
+            self.planes = True  # their per-coordinate arithmetic wants contiguous planes
         return self.emit(("sd", name), lambda env, _r=region: _r.signed_distance(env.Y))
+
+    def sphere_block(self) -> int:
+        """Register of the stacked sphere distances; the spheres list is filled during compilation."""
+        spheres = self.spheres
+
+        def block(env: _Env) -> np.ndarray:
+            return _sphere_distances(env.Y, spheres)
+
+        return self.emit(("spheres",), block)
 
     def leaf(self, f: Formula, negate: bool) -> int:
         """Predicate signal, or its negation fused in (one numpy op less for ``!O``)."""
@@ -147,6 +170,7 @@ class _Compiler:
         if isinstance(f.term, Coord):
             axis = f.term.axis
             self.columns.setdefault(axis, str(f))
+            self.planes = True
             return self.emit(key, lambda env: env.clip(sign * (env.Y[:, :, axis] - c)))
         sd = self.signed_distance(f.term.name)
         self.reach = max(self.reach, abs(c) + _region_reach(self.regions[f.term.name]))
@@ -163,6 +187,15 @@ class _Compiler:
             return r if sig else self.emit(key, lambda env, x: x[:, 0], (r,))
         if isinstance(f, Not):
             return self.emit(key, lambda env, x: -x, (self.node(f.arg, sig),))
+        if self.smooth and not sig and (isinstance(f, Always) or (isinstance(f, And) and f.weights is None)):
+            terms: list[int] = []
+            self.smin_terms(f, False, terms)
+            k1 = self.k1
+            return self.emit(key, lambda env, *xs: _smooth.smin_flat(xs, k1), tuple(terms))
+        if not self.smooth:
+            dual = self.dual(f, sig)
+            if dual is not None:
+                return self.emit(key, lambda env, x: -x, (self.node(dual, sig),))
         if isinstance(f, (And, Or)):
             return self.nary(f, key, sig)
         if isinstance(f, Implies):
@@ -174,6 +207,70 @@ class _Compiler:
             args = (self.node(f.left, True), self.node(f.right, True))
             return self.emit(key, self.binary_kernel(f, sig), args)
         raise TypeError(ERR_FORMULA.format(value=f))
+
+    # -- exact polarity: compute -f by the dual operator when that saves negations ------------
+    def _cost(self, f: Formula, sig: bool) -> int:
+        """Full-size negations needed for ``f``'s register beyond what is already on the tape."""
+        if ("sig" if sig else "v0", f) in self.index:
+            return 0
+        if isinstance(f, Atom):
+            return 1  # -sd
+        if isinstance(f, Not) and isinstance(f.arg, _LEAVES):
+            return 0 if isinstance(f.arg, Atom) else 1
+        return 1 if isinstance(f, Not) else 0
+
+    def _negcost(self, f: Formula, sig: bool) -> int | None:
+        """The same for ``-f`` read off a free register (an atom's distance, a negation's operand)."""
+        if isinstance(f, Atom):
+            return 0  # sd itself
+        if isinstance(f, Not):
+            return self._cost(f.arg, sig)
+        return None
+
+    def dual(self, f: Formula, sig: bool) -> Formula | None:
+        """``g`` with ``f = -g`` exactly (F/G, U/R, T/D, and/or swapped, operands negated), if cheaper.
+
+        Exact min/max commute with negation, so ``-g`` is bitwise ``f``; the dual
+        saves the negation of atoms (``-sd``) at the price of one negation of the
+        result (an ``(M,)`` vector when only ``t = 0`` is asked for).
+        """
+        if isinstance(f, (Eventually, Always)):
+            args, extra = (f.arg,), int(sig)
+        elif isinstance(f, (Until, Then, Release, ThenDual)):
+            args, extra = (f.left, f.right), int(sig)
+        elif isinstance(f, (And, Or)) and sig:
+            args, extra = f.args, 1
+        else:
+            return None
+        neg = [self._negcost(a, True if not isinstance(f, (And, Or)) else sig) for a in args]
+        if any(c is None for c in neg):
+            return None
+        asig = True if not isinstance(f, (And, Or)) else sig
+        if sum(neg) + extra >= sum(self._cost(a, asig) for a in args):
+            return None
+        flipped = [a.arg if isinstance(a, Not) else Not(a) for a in args]
+        if isinstance(f, (And, Or)):
+            return (Or if isinstance(f, And) else And)(tuple(flipped), f.weights)
+        if isinstance(f, (Eventually, Always)):
+            return (Always if isinstance(f, Eventually) else Eventually)(flipped[0])
+        pair = {Until: Release, Release: Until, Then: ThenDual, ThenDual: Then}[type(f)]
+        return pair(*flipped)
+
+    def smin_terms(self, f: Formula, sig: bool, terms: list[int]) -> None:
+        """Registers whose values all enter one soft-min, for ``f`` at t = 0 (``sig=False``).
+
+        Log-sum-exp is associative: ``smin(a, smin(b, c)) = smin(a, b, c)`` and
+        ``G`` at ``t = 0`` is the soft-min over all samples, so a tree of
+        unweighted ``&`` and top-level ``G`` is one soft-min over the
+        concatenation of its operands ((M,) values and (M, T) signals).
+        """
+        if isinstance(f, And) and f.weights is None:
+            for a in f.args:
+                self.smin_terms(a, sig, terms)
+        elif not sig and isinstance(f, Always):
+            self.smin_terms(f.arg, True, terms)
+        else:
+            terms.append(self.node(f, sig))
 
     def nary(self, f: And | Or, key: tuple, sig: bool) -> int:
         args = tuple(self.node(a, sig) for a in f.args)
@@ -209,6 +306,41 @@ class _Compiler:
         fn = getattr(_exact, f"{name}_{'sig' if sig else 'v0'}")
         rho_max = self.rho_max
         return lambda env, a, b: fn(a, b, rho_max)
+
+
+#: largest block (elements) of sphere distances computed in one go; larger blocks leave the cache
+_SPHERE_BLOCK = 8192
+
+
+def _sphere_distances(P: np.ndarray, spheres: list[Sphere]) -> np.ndarray:
+    """``|p - c_k| - r_k`` for every sphere: (M, T, D) planes -> (K, M, T).
+
+    The same operations in the same order as ``Sphere.signed_distance`` (per
+    coordinate ``(p_i - c_i)^2``, summed, ``sqrt``, minus the radius), so the
+    values are bitwise those of the regions. The squares, sums and roots run on
+    blocks of several spheres at once (fewer numpy calls); blocks stay small
+    enough for the cache.
+    """
+    K, (M, T, D) = len(spheres), P.shape
+    out = np.empty((K, M, T))
+    tmp = np.empty((min(K, max(1, _SPHERE_BLOCK // (M * T))), M, T))
+    g = len(tmp)
+    for k0 in range(0, K, g):
+        group = spheres[k0:k0 + g]
+        total = out[k0:k0 + len(group)]
+        part = tmp[:len(group)]
+        for i in range(D):
+            dst = total if i == 0 else part
+            x = P[:, :, i]
+            for k, sphere in enumerate(group):
+                np.subtract(x, sphere.center[i], out=dst[k])
+            np.multiply(dst, dst, out=dst)
+            if i:
+                total += part
+        np.sqrt(total, out=total)
+        for k, sphere in enumerate(group):
+            total[k] -= sphere.radius
+    return out
 
 
 def _check_regions(formula: Formula, regions: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -253,10 +385,11 @@ def _batch(Y: Any) -> tuple[np.ndarray, bool, float]:
         raise ValueError(ERR_NDIM.format(shape=Y.shape))
     if 0 in Y.shape:
         raise ValueError(ERR_EMPTY.format(shape=Y.shape[1:] if single else Y.shape))
-    ymax = float(np.abs(Y).max())  # NaN and inf propagate into the max: one check for both
-    if not math.isfinite(ymax):
+    # NaN and inf propagate into max/min: one check for both, no |Y| temporary
+    hi, lo = float(Y.max()), float(Y.min())
+    if not (math.isfinite(hi) and math.isfinite(lo)):
         raise ValueError(ERR_NAN.format(count=int(np.size(Y) - np.isfinite(Y).sum())))
-    return Y, single, ymax
+    return Y, single, max(hi, -lo)
 
 
 def compile_formula(
@@ -309,7 +442,7 @@ def compile_formula(
     columns = sorted(comp.columns.items())
     region_dims = sorted(comp.region_dims.items())
 
-    rho, reach = comp.rho_max, comp.reach
+    rho, reach, planes = comp.rho_max, comp.reach, comp.planes
 
     def clip(x: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(x, -rho), rho)
@@ -323,9 +456,10 @@ def compile_formula(
         for name, dim in region_dims:
             if dim and dim != D:
                 raise ValueError(ERR_REGION_DIM.format(name=name, dim=dim, D=D))
-        # Coordinate planes made contiguous once: every x/y/z slice below is then a contiguous array.
-        planes = np.ascontiguousarray(Y.transpose(2, 0, 1)).transpose(1, 2, 0)
-        env = _Env(planes, clip if math.sqrt(D) * ymax + reach > rho else _identity)
+        if planes:
+            # Coordinate planes made contiguous once: every x/y/z slice is then a contiguous array.
+            Y = np.ascontiguousarray(Y.transpose(2, 0, 1)).transpose(1, 2, 0)
+        env = _Env(Y, clip if math.sqrt(D) * ymax + reach > rho else _identity)
         result = run(env)
         if single:
             return result[0] if signal else float(result[0])
