@@ -6,7 +6,7 @@ Rows:
 
 * one episode of ``UR5eDMP-v0`` (DMP rollout + IK + tracking + robustness)
   against raw ``mj_step`` for the same number of physics steps, measured in the
-  same run on the same model (target: at most 2x);
+  same run on the same model (target: at most 2x), and the IK pass alone;
 * the tracker's figures on the learned-like episode: tracking error max/mean;
 * with ``--train``: wall time to train the task with PI^BB through the
   environment (samples of one update through a ``SyncVectorEnv``; target at
@@ -64,9 +64,17 @@ def bench_episode(
             mujoco.mj_resetDataKeyframe(m, d, 0)
             mujoco.mj_step(m, d, nstep=n_phys)
 
+    tr = env.tracker
+    paths = [env._lift(env.task.dmp.positions(th)) for th in thetas]
+
+    def plan_fn() -> None:
+        for P in paths:
+            tr.plan(P)
+
     episodes_fn()  # warm up (compiles the formula, caches)
     t_ep = _best(episodes_fn, 3) / episodes
     t_raw = _best(raw_fn, 3) / episodes
+    t_plan = _best(plan_fn, 3) / episodes
     infos = [env.step(th)[-1] for th in thetas[:5]]
     env.close()
     free = [i for i in infos if i["contacts"] == 0]
@@ -79,6 +87,7 @@ def bench_episode(
         ),
         ("raw mj_step, same steps (arm free)", f"{t_raw * 1e3:.2f} ms", f"{t_raw / n_phys * 1e6:.2f} us per mj_step"),
         (f"ratio episode / raw, {label}", f"{t_ep / t_raw:.2f}x", "target <= 2x (contacts make mj_step itself dearer)"),
+        (f"IK of the path (tracker.plan), {label}", f"{t_plan * 1e3:.2f} ms", f"{env.task.n_steps} points"),
     ]
     if free:
         rows.append(
