@@ -7,9 +7,52 @@ which composes clamps in log2(T) vectorised doubling steps.
 
 from __future__ import annotations
 
-from functools import reduce
+from functools import lru_cache, reduce
+from typing import Callable
 
 import numpy as np
+
+
+@lru_cache(maxsize=64)
+def _offsets(M: int, T: int) -> np.ndarray:
+    o = np.arange(0, M * T, T)
+    o.flags.writeable = False
+    return o
+
+
+# Row reductions of a C-contiguous (M, T) signal as ``reduceat`` over its flat view: about 2x
+# faster than ``reduce(axis=1)`` for short rows (no per-row iterator set-up).
+def row_max(x: np.ndarray) -> np.ndarray:
+    if x.flags.c_contiguous:
+        return np.fmax.reduceat(x.reshape(-1), _offsets(*x.shape))
+    return np.fmax.reduce(x, axis=1)
+
+
+def row_min(x: np.ndarray) -> np.ndarray:
+    if x.flags.c_contiguous:
+        return np.fmin.reduceat(x.reshape(-1), _offsets(*x.shape))
+    return np.fmin.reduce(x, axis=1)
+
+
+def row_sum(x: np.ndarray) -> np.ndarray:
+    if x.flags.c_contiguous:
+        return np.add.reduceat(x.reshape(-1), _offsets(*x.shape))
+    return x.sum(axis=1)
+
+
+class Scratch:
+    """One reusable (M, T) buffer per shape, for temporaries that never leave a kernel."""
+
+    __slots__ = ("shape", "buf")
+
+    def __init__(self) -> None:
+        self.shape: tuple[int, ...] = ()
+        self.buf = np.empty(0)
+
+    def get(self, shape: tuple[int, ...]) -> np.ndarray:
+        if shape != self.shape:
+            self.buf, self.shape = np.empty(shape), shape
+        return self.buf
 
 
 # Running min/max use fmin/fmax: inputs are checked finite, and their accumulate skips the
@@ -33,18 +76,23 @@ def weigh_or(xs: list[np.ndarray], wb: np.ndarray) -> np.ndarray:
     return X * np.where(X > 0, wb.reshape(shape), (1.0 - wb).reshape(shape))
 
 
+def _weigh(x: np.ndarray, pos: float, neg: float) -> np.ndarray:
+    """``pos * x`` where ``x > 0`` else ``neg * x`` (bitwise the products of ``weigh_*``)."""
+    return x * np.where(x > 0, pos, neg)
+
+
 def and_(xs: list[np.ndarray], wb: np.ndarray | None) -> np.ndarray:
     """``min_i x_i`` or, weighted, ``min_i a_i(x_i)``."""
     if wb is None:
-        return reduce(np.minimum, xs)
-    return weigh_and(xs, wb).min(axis=0)
+        return reduce(np.fmin, xs)
+    return reduce(np.fmin, [_weigh(x, 1.0 - w, w) for x, w in zip(xs, wb.tolist())])
 
 
 def or_(xs: list[np.ndarray], wb: np.ndarray | None) -> np.ndarray:
     """``max_i x_i`` or, weighted, ``max_i o_i(x_i)``."""
     if wb is None:
-        return reduce(np.maximum, xs)
-    return weigh_or(xs, wb).max(axis=0)
+        return reduce(np.fmax, xs)
+    return reduce(np.fmax, [_weigh(x, w, 1.0 - w) for x, w in zip(xs, wb.tolist())])
 
 
 def eventually_sig(x: np.ndarray) -> np.ndarray:
@@ -57,12 +105,8 @@ def always_sig(x: np.ndarray) -> np.ndarray:
     return _suffix(np.fmin, x)
 
 
-def eventually_v0(x: np.ndarray) -> np.ndarray:
-    return x.max(axis=1)
-
-
-def always_v0(x: np.ndarray) -> np.ndarray:
-    return x.min(axis=1)
+eventually_v0 = row_max
+always_v0 = row_min
 
 
 def until_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
@@ -90,13 +134,25 @@ def until_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     return lo
 
 
-def until_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+def _v0(acc: np.ufunc, inner: np.ufunc, outer: Callable[[np.ndarray], np.ndarray], empty: float,
+        a: np.ndarray, b: np.ndarray, scratch: Scratch | None) -> np.ndarray:
+    """``outer_t' inner(b_t', acc_{t < t'} a_t)``, the empty ``acc`` being ``empty``: 4 numpy calls.
+
+    ``U``: (fmin, fmin, max, rho_max); ``T``: (fmax, fmin, max, -rho_max);
+    ``R``: (fmax, fmax, min, -rho_max); ``D``: (fmin, fmax, min, rho_max).
+    The running ``acc`` is written shifted by one straight into the (reused)
+    buffer, so no concatenation; the result is a fresh (M,) array.
+    """
+    prefix = np.empty(a.shape) if scratch is None else scratch.get(a.shape)
+    prefix[:, 0] = empty
+    acc.accumulate(a[:, :-1], axis=1, out=prefix[:, 1:])
+    inner(b, prefix, out=prefix)
+    return outer(prefix)
+
+
+def until_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float, scratch: Scratch | None = None) -> np.ndarray:
     """``r_0 = max_t' min(psi_t', min_{t'' < t'} phi_t'')``; the empty prefix min is ``rho_max``."""
-    prefix = np.empty_like(phi)
-    prefix[:, 0] = rho_max
-    np.fmin.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
-    np.minimum(psi, prefix, out=prefix)
-    return prefix.max(axis=1)
+    return _v0(np.fmin, np.fmin, row_max, rho_max, phi, psi, scratch)
 
 
 def _then_terms(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
@@ -113,18 +169,14 @@ def then_sig(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
     return _suffix(np.fmax, _then_terms(phi, psi, rho_max))
 
 
-def then_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float) -> np.ndarray:
+def then_v0(phi: np.ndarray, psi: np.ndarray, rho_max: float, scratch: Scratch | None = None) -> np.ndarray:
     """``r_0 = max_{t < t'} min(phi_t, psi_t')``, read forward: ``max_t' min(psi_t', max_{t < t'} phi_t)``.
 
     The same pairs as ``max_t min(phi_t, max_{t' > t} psi_t')`` (min and max are
     exact, so the value is identical); a forward accumulate needs no reversed view.
     The empty ``max`` at ``t' = 0`` is ``-rho_max`` (also the value when ``T = 1``).
     """
-    prefix = np.empty_like(phi)
-    prefix[:, 0] = -rho_max
-    np.fmax.accumulate(phi[:, :-1], axis=1, out=prefix[:, 1:])
-    np.minimum(psi, prefix, out=prefix)
-    return prefix.max(axis=1)
+    return _v0(np.fmax, np.fmin, row_max, -rho_max, phi, psi, scratch)
 
 
 # Release and the dual of then are the negated duals, exactly: R(a, b) = -U(-a, -b), D(a, b) = -T(-a, -b).
@@ -132,23 +184,15 @@ def release_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
     return -until_sig(-a, -b, rho_max)
 
 
-def release_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+def release_v0(a: np.ndarray, b: np.ndarray, rho_max: float, scratch: Scratch | None = None) -> np.ndarray:
     """``min_t' max(b_t', max_{t'' < t'} a_t'')`` = ``-until_v0(-a, -b)`` exactly, without the negations."""
-    prefix = np.empty_like(a)
-    prefix[:, 0] = -rho_max
-    np.fmax.accumulate(a[:, :-1], axis=1, out=prefix[:, 1:])
-    np.maximum(b, prefix, out=prefix)
-    return prefix.min(axis=1)
+    return _v0(np.fmax, np.fmax, row_min, -rho_max, a, b, scratch)
 
 
 def thendual_sig(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
     return -then_sig(-a, -b, rho_max)
 
 
-def thendual_v0(a: np.ndarray, b: np.ndarray, rho_max: float) -> np.ndarray:
+def thendual_v0(a: np.ndarray, b: np.ndarray, rho_max: float, scratch: Scratch | None = None) -> np.ndarray:
     """``min_t' max(b_t', min_{t < t'} a_t)`` = ``-then_v0(-a, -b)`` exactly, without the negations."""
-    prefix = np.empty_like(a)
-    prefix[:, 0] = rho_max
-    np.fmin.accumulate(a[:, :-1], axis=1, out=prefix[:, 1:])
-    np.maximum(b, prefix, out=prefix)
-    return prefix.min(axis=1)
+    return _v0(np.fmin, np.fmax, row_min, rho_max, a, b, scratch)

@@ -26,6 +26,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ._exact import row_max, row_min, row_sum
+
 _NEG = -1e200
 _TINY = 1e-300
 #: exp(-640) ~ 1e-278: a running sum at least this large keeps full relative precision
@@ -60,11 +62,7 @@ def smin_flat(xs: tuple[np.ndarray, ...], k: float) -> np.ndarray:
     X = np.concatenate([x if x.ndim == 2 else x[:, None] for x in xs], axis=1) if len(xs) > 1 else xs[0]
     if X.ndim == 1:
         return X
-    m = X.min(axis=1)
-    Z = np.subtract(X, m[:, None])
-    Z *= -k
-    np.exp(Z, out=Z)
-    return m - np.log(Z.sum(axis=1)) / k
+    return _smin_rows(X, k)
 
 
 def smax(X: np.ndarray, k: float, axis: int = 0) -> np.ndarray:
@@ -153,8 +151,113 @@ def _out(r: np.ndarray, full: bool) -> np.ndarray:
     return r if full else r[:, 0]
 
 
+#: exponents are floored here before exp/log1p: an underflow to subnormals costs numpy's slow
+#: path (10x); e^-100 next to a largest weight 1 changes a value by < T e^-100 |x| (and only
+#: ever downwards: the weights stay convex, the soft-min's sum only grows)
+_FLOOR = -100.0
+#: floor for running sums, whose first term is only >= e^_SAFE (relative change <= T e^-60)
+_FLOOR_SUM = _SAFE - 60.0
+
+
+def _smax_rows(v: np.ndarray, k: float) -> np.ndarray:
+    """``smax_k`` of each row of a C-contiguous (M, T) array, shifted by the row max."""
+    m = row_max(v)
+    w = np.subtract(v, m[:, None])
+    w *= k
+    np.fmax(w, _FLOOR, out=w)
+    np.exp(w, out=w)
+    den = row_sum(w)
+    w *= v
+    return row_sum(w) / den
+
+
+def _smin_rows(x: np.ndarray, k: float) -> np.ndarray:
+    """``smin_k`` of each row, shifted by the row min."""
+    m = row_min(x)
+    z = np.subtract(x, m[:, None])
+    z *= -k
+    np.fmax(z, _FLOOR, out=z)
+    np.exp(z, out=z)
+    return m - np.log(row_sum(z)) / k
+
+
+def _smin2_log(a: np.ndarray, b: np.ndarray, k: float, out: np.ndarray) -> np.ndarray:
+    """``-(1/k) logaddexp(a, b)`` elementwise into ``out`` (``a = -k x``, ``b`` a log-sum of
+    ``e^{-k y}``): ``smin_k`` of ``x`` and the soft-min whose log-sum is ``b``."""
+    hi = np.fmax(a, b)
+    np.fmin(a, b, out=out)
+    out -= hi  # -|a - b|
+    np.fmax(out, _FLOOR, out=out)
+    np.exp(out, out=out)
+    np.log1p(out, out=out)
+    out += hi
+    out *= -1.0 / k
+    return out
+
+
+def _until_v0(phi: np.ndarray, psi: np.ndarray, k1: float, k2: float, rho_max: float) -> np.ndarray | None:
+    """``until`` at ``t = 0`` in linear space, or None where a running sum could underflow.
+
+    ``e^{-k1 v_j} = e^{-k1 psi_j} + sum_{i<j} e^{-k1 phi_i}``: the soft-min of ``psi_j`` and the
+    prefix is one log-add of ``-k1 psi_j`` and the prefix's log-sum ``b_j`` (``b_0 = log 0``,
+    i.e. the empty prefix contributes nothing, as ``rho_max`` would up to ``e^{-k1 rho_max}``).
+    """
+    M, T = phi.shape
+    head = phi[:, :-1]
+    mn = row_min(head) if head.flags.c_contiguous else head.min(axis=1)
+    if k1 * float((head[:, 0] - mn).max()) > -_SAFE:
+        return None
+    b = np.empty((M, T))
+    z = b[:, 1:]
+    np.subtract(head, mn[:, None], out=z)
+    z *= -k1
+    np.fmax(z, _FLOOR_SUM, out=z)
+    np.exp(z, out=z)
+    np.cumsum(z, axis=1, out=z)
+    np.log(z, out=z)  # >= e^{-640}: no clamp needed on this path
+    z -= (k1 * mn)[:, None]
+    b[:, 0] = -k1 * rho_max
+    a = psi * -k1
+    v = _smin2_log(a, b, k1, out=b)
+    return _smax_rows(v, k2)
+
+
+def _then_v0(phi: np.ndarray, psi: np.ndarray, k1: float, k2: float, rho_max: float) -> np.ndarray | None:
+    """``then`` at ``t = 0``: running soft-max mean of ``phi`` shifted by one, soft-min with ``psi``, smax."""
+    M, T = phi.shape
+    head = phi[:, :-1]
+    c = row_max(head) if head.flags.c_contiguous else head.max(axis=1)
+    if k2 * float((head[:, 0] - c).min()) < _SAFE:
+        return None
+    P = np.empty((M, T))
+    w = np.subtract(head, c[:, None])
+    w *= k2
+    np.fmax(w, _FLOOR_SUM, out=w)
+    np.exp(w, out=w)
+    num = np.multiply(w, head)
+    np.cumsum(w, axis=1, out=w)
+    np.cumsum(num, axis=1, out=num)
+    np.divide(num, w, out=P[:, 1:])
+    P[:, 0] = -rho_max
+    # smin_k1(psi, P) = min - log1p(exp(-k1 |psi - P|)) / k1, in place
+    lo = np.fmin(psi, P)
+    d = np.subtract(psi, P, out=P)
+    np.abs(d, out=d)
+    d *= -k1
+    np.fmax(d, _FLOOR, out=d)
+    np.exp(d, out=d)
+    np.log1p(d, out=d)
+    d *= -1.0 / k1
+    d += lo
+    return _smax_rows(d, k2)
+
+
 def until(phi: np.ndarray, psi: np.ndarray, k1: float, k2: float, rho_max: float, full: bool) -> np.ndarray:
     """``smax_{t'>=t} smin({psi_t'} U {phi_t..phi_{t'-1}})``; the empty prefix contributes ``rho_max``."""
+    if not full and phi.shape[1] > 1:
+        r = _until_v0(phi, psi, k1, k2, rho_max)
+        if r is not None:
+            return r
     E = _excl(_lse(-k1 * phi, full), -k1 * rho_max, full) / -k1  # smin(phi_t..phi_{t'-1})
     # smin({psi} U prefix) = -(1/k1) log(e^{-k1 psi} + e^{-k1 E}), i.e. smin of the two.
     v = _smin2(psi[:, None, :], E, k1)
@@ -163,6 +266,10 @@ def until(phi: np.ndarray, psi: np.ndarray, k1: float, k2: float, rho_max: float
 
 def then(phi: np.ndarray, psi: np.ndarray, k1: float, k2: float, rho_max: float, full: bool) -> np.ndarray:
     """``smax_{t'>=t} smin({psi_t', smax(phi_t..phi_{t'-1})})``; the empty smax is ``-rho_max``."""
+    if not full and phi.shape[1] > 1:
+        r = _then_v0(phi, psi, k1, k2, rho_max)
+        if r is not None:
+            return r
     P = _excl(_softmean(phi, k2, full)[0], -rho_max, full)
     v = _smin2(psi[:, None, :], P, k1)
     return _out(_smax_last(v, k2, full), full)
@@ -205,8 +312,8 @@ def always_sig(x: np.ndarray, k: float) -> np.ndarray:
 
 
 def eventually_v0(x: np.ndarray, k: float) -> np.ndarray:
-    return smax(x, k, axis=1)
+    return _smax_rows(x, k)
 
 
 def always_v0(x: np.ndarray, k: float) -> np.ndarray:
-    return smin(x, k, axis=1)
+    return _smin_rows(x, k)

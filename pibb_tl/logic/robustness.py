@@ -29,7 +29,7 @@ import numpy as np
 from . import _exact, _smooth
 from ..regions import Box, Cylinder, Sphere
 from .syntax import (
-    Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula, Implies, Not, Or,
+    Always, And, Atom, Bottom, Compare, Coord, Eventually, Formula, Implies, Not, Or,
     Release, Then, ThenDual, Top, Until,
 )
 
@@ -57,6 +57,10 @@ ERR_REGION_DIM = "region {name!r} is {dim}-D but Y has D={D} columns"
 ERR_FORMULA = "expected a Formula; got {value!r}"
 
 _Step = tuple[Callable[..., np.ndarray], tuple[int, ...]]
+
+# The clip ufunc itself: one call for both bounds, without np.clip's Python wrapper.
+_uclip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or getattr(
+    getattr(getattr(np, "core", None), "umath", None), "clip", None)
 _LEAVES = (Top, Bottom, Atom, Compare)
 
 
@@ -160,8 +164,11 @@ class _Compiler:
         if isinstance(f, Atom):
             sd = self.signed_distance(f.name)
             if negate:
+                if not self.smooth:
+                    return sd  # exact: clipped once at the root (see compile_formula)
                 return self.emit(key, lambda env, d: env.clip(d), (sd,))
-            return self.emit(key, lambda env, d: env.clip(-d), (sd,))
+            # clip(-d) = -clip(d): one negation when !A is on the tape anyway (or is sd itself)
+            return self.emit(key, lambda env, x: -x, (self.leaf(f, True),))
         assert isinstance(f, Compare)
         sign = 1.0 if f.op in (">", ">=") else -1.0  # robustness = sign * (term - value)
         sign = -sign if negate else sign
@@ -171,9 +178,17 @@ class _Compiler:
             axis = f.term.axis
             self.columns.setdefault(axis, str(f))
             self.planes = True
-            return self.emit(key, lambda env: env.clip(sign * (env.Y[:, :, axis] - c)))
+            if not self.smooth:
+                if sign > 0:
+                    return self.emit(key, lambda env: env.Y[:, :, axis] - c)
+                return self.emit(key, lambda env: c - env.Y[:, :, axis])
+            if sign > 0:
+                return self.emit(key, lambda env: env.clip(env.Y[:, :, axis] - c))
+            return self.emit(key, lambda env: env.clip(c - env.Y[:, :, axis]))
         sd = self.signed_distance(f.term.name)
         self.reach = max(self.reach, abs(c) + _region_reach(self.regions[f.term.name]))
+        if not self.smooth:
+            return self.emit(key, lambda env, d: sign * (np.maximum(d, 0.0) - c), (sd,))
         return self.emit(key, lambda env, d: env.clip(sign * (np.maximum(d, 0.0) - c)), (sd,))
 
     # -- nodes ---------------------------------------------------------------------
@@ -278,7 +293,10 @@ class _Compiler:
         is_and = isinstance(f, And)
         if not self.smooth:
             agg = _exact.and_ if is_and else _exact.or_
-            return self.emit(key, lambda env, *xs: agg(list(xs), wb), args)
+            if wb is None:
+                return self.emit(key, lambda env, *xs: agg(xs, None), args)
+            # a_i / o_i scale, so they do not commute with the clip: clip their operands
+            return self.emit(key, lambda env, *xs: agg([env.clip(x) for x in xs], wb), args)
         k = self.k1 if is_and else self.k2
         soft = _smooth.smin if is_and else _smooth.smax
         if wb is None:
@@ -305,6 +323,9 @@ class _Compiler:
             return lambda env, a, b: fn(a, b)
         fn = getattr(_exact, f"{name}_{'sig' if sig else 'v0'}")
         rho_max = self.rho_max
+        if not sig:
+            scratch = _exact.Scratch()  # per step: the prefix buffer, reused while the batch shape stays
+            return lambda env, a, b: fn(a, b, rho_max, scratch)
         return lambda env, a, b: fn(a, b, rho_max)
 
 
@@ -372,8 +393,9 @@ def _straight_line(steps: list[_Step]) -> Callable[[_Env], np.ndarray]:
     return namespace["run"]
 
 
-def _batch(Y: Any) -> tuple[np.ndarray, bool, float]:
-    """``Y`` as a float (M, T, D) array, whether it was one (T, D) trajectory, and ``max |Y|``."""
+def _batch(Y: Any, room: float) -> tuple[np.ndarray, bool, bool]:
+    """``Y`` as a float (M, T, D) array, whether it was one (T, D) trajectory, and whether
+    every point has norm at most ``room`` (then no predicate value needs clipping)."""
     try:
         Y = np.asarray(Y, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -385,11 +407,20 @@ def _batch(Y: Any) -> tuple[np.ndarray, bool, float]:
         raise ValueError(ERR_NDIM.format(shape=Y.shape))
     if 0 in Y.shape:
         raise ValueError(ERR_EMPTY.format(shape=Y.shape[1:] if single else Y.shape))
+    if Y.flags.c_contiguous:
+        # One BLAS call: NaN and inf propagate into the sum of squares, and every point's norm
+        # is at most the whole batch's, sqrt(sum y^2). Overflow (|y| > 1e154) falls through.
+        flat = Y.reshape(-1)
+        ss = float(np.dot(flat, flat))
+        if room >= 0.0 and ss <= room * room:
+            return Y, single, True
+        if math.isfinite(ss) and room < 0.0:
+            return Y, single, False  # clipping on anyway (unbounded regions): only finiteness matters
     # NaN and inf propagate into max/min: one check for both, no |Y| temporary
     hi, lo = float(Y.max()), float(Y.min())
     if not (math.isfinite(hi) and math.isfinite(lo)):
         raise ValueError(ERR_NAN.format(count=int(np.size(Y) - np.isfinite(Y).sum())))
-    return Y, single, max(hi, -lo)
+    return Y, single, math.sqrt(Y.shape[2]) * max(hi, -lo) <= room
 
 
 def compile_formula(
@@ -438,17 +469,31 @@ def compile_formula(
     tree = formula.nnf() if smooth else formula
     comp = _Compiler(bound, bool(smooth), k1v, k2v, rho)
     out = comp.node(tree, signal)
+    if not smooth:
+        # Exact min/max/negation commute with the symmetric clip to [-rho_max, rho_max] (bitwise:
+        # they only select and negate values, and the constants +-rho_max are inside), so unweighted
+        # exact formulas clip once, here, instead of at every predicate.
+        out = comp.emit(("clip", out), lambda env, x: env.clip(x), (out,))
     run = _straight_line(comp.steps[: out + 1])
     columns = sorted(comp.columns.items())
     region_dims = sorted(comp.region_dims.items())
 
     rho, reach, planes = comp.rho_max, comp.reach, comp.planes
 
-    def clip(x: np.ndarray) -> np.ndarray:
-        return np.minimum(np.maximum(x, -rho), rho)
+    if _uclip is not None:
+        lo, hi = np.array(-rho), np.array(rho)  # 0-d arrays: no scalar conversion per call
+
+        def clip(x: np.ndarray) -> np.ndarray:
+            return _uclip(x, lo, hi)
+    else:  # pragma: no cover - numpy without the clip ufunc
+        def clip(x: np.ndarray) -> np.ndarray:
+            return np.minimum(np.maximum(x, -rho), rho)
+
+    # |predicate value| <= |y| + reach: no clipping while every point's norm is <= rho - reach
+    room = rho - reach if math.isfinite(reach) else -1.0
 
     def evaluate(Y: Any) -> Any:
-        Y, single, ymax = _batch(Y)
+        Y, single, inside = _batch(Y, room)
         D = Y.shape[2]
         for axis, pred in columns:
             if axis >= D:
@@ -459,7 +504,7 @@ def compile_formula(
         if planes:
             # Coordinate planes made contiguous once: every x/y/z slice is then a contiguous array.
             Y = np.ascontiguousarray(Y.transpose(2, 0, 1)).transpose(1, 2, 0)
-        env = _Env(Y, clip if math.sqrt(D) * ymax + reach > rho else _identity)
+        env = _Env(Y, _identity if inside else clip)
         result = run(env)
         if single:
             return result[0] if signal else float(result[0])
