@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Collection
 
 from .syntax import (
-    OPERATOR_LETTERS, And, Always, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula,
+    And, Always, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula,
     Implies, Not, Or, Release, Then, ThenDual, Top, Until,
 )
 
