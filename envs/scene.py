@@ -17,8 +17,12 @@ geometry to it:
 * obstacles (`task.obstacles`) become real collision geoms (contype =
   conaffinity = 1, group 0) named ``obstacle/<name>``: for a planar task a
   vertical prism (a cylinder for spheres and cylinders, a box for boxes)
-  standing on the table from z = 0 up to `plane_height + OBSTACLE_CLEARANCE`,
-  so that the arm cannot pass over it; for a 3-D task the shape itself.
+  standing on the table from z = 0 up to `plane_height + OBSTACLE_CLEARANCE`
+  (3 cm above the end-effector plane): the end effector (the flange and the
+  wrist-3 link, which reach down to the plane with the tool pointing down)
+  cannot pass over it and must go around, while the links higher up (wrist 2
+  from about 4.5 cm above the plane, wrist 1 and the forearm from about 6 cm)
+  pass over it; for a 3-D task the shape itself.
 * the human workspace (`task.human_workspace`, optional) becomes a shaded,
   non-colliding flat box (or disc) lying on the table, named
   ``human_workspace``, from its x-y footprint.
@@ -73,8 +77,10 @@ REGION_PREFIX = "region/"
 OBSTACLE_PREFIX = "obstacle/"
 #: Geom name of the shaded human workspace.
 HUMAN_WORKSPACE = "human_workspace"
-#: Planar obstacles rise this far (m) above the end-effector plane.
-OBSTACLE_CLEARANCE = 0.15
+#: Planar obstacles rise this far (m) above the end-effector plane: above the
+#: flange and wrist 3 (the end effector goes around), below wrist 2 (about
+#: 0.045 m), wrist 1 and the forearm (about 0.06 m), which may pass over.
+OBSTACLE_CLEARANCE = 0.03
 #: Geom group of the regions and the human workspace (visible by default).
 REGION_GROUP = 1
 
@@ -362,8 +368,9 @@ def _add_obstacle(
 ) -> mujoco.MjsGeom:
     if dimension == 3:
         return _add_solid(world, name, fields, _OBSTACLE_RGBA, collide=True, group=0)
-    # Planar: a prism on the table reaching above the end-effector plane, so
-    # the arm must go around it, as the formula's G !O requires.
+    # Planar: a prism on the table reaching just above the end-effector plane,
+    # so the end effector must go around it, as the formula's G !O requires
+    # (the arm's links higher up may pass over it).
     half_height = (plane_height + OBSTACLE_CLEARANCE) / 2.0
     cx, cy = fields["center"]
     if fields["shape"] == "box":

@@ -133,7 +133,7 @@ def test_planar_positions(planar: mujoco.MjModel) -> None:
         assert pos[2] == pytest.approx(task.plane_height)
     np.testing.assert_allclose(planar.geom(scene.region_name("A")).size[0], 0.06)
     np.testing.assert_allclose(planar.geom(scene.region_name("B")).size[:2], [0.05, 0.07])
-    # Obstacles stand on the table and reach 0.15 m above the plane.
+    # Obstacles stand on the table and reach OBSTACLE_CLEARANCE (0.03 m) above the plane.
     for name in ("O", "W"):
         geom = planar.geom(scene.OBSTACLE_PREFIX + name)
         pos = data.geom(scene.OBSTACLE_PREFIX + name).xpos
@@ -141,6 +141,7 @@ def test_planar_positions(planar: mujoco.MjModel) -> None:
         half = geom.size[2] if name == "W" else geom.size[1]
         assert pos[2] - half == pytest.approx(0.0, abs=1e-12)
         assert pos[2] + half == pytest.approx(task.plane_height + scene.OBSTACLE_CLEARANCE)
+    assert scene.OBSTACLE_CLEARANCE == pytest.approx(0.03)
     ws = data.geom(scene.HUMAN_WORKSPACE).xpos
     np.testing.assert_allclose(ws[:2], [0.4, 0.3])
     assert 0.0 < ws[2] < 0.005
@@ -159,7 +160,7 @@ def test_obstacle_blocks_the_arm(planar: mujoco.MjModel) -> None:
     mujoco.mj_resetDataKeyframe(model, data, model.key("ready").id)
     mujoco.mj_forward(model, data)
     flange = data.site(scene.EE_SITE).xpos.copy()
-    spec.geom(scene.OBSTACLE_PREFIX + "O").pos = [flange[0], flange[1], 0.15]
+    spec.geom(scene.OBSTACLE_PREFIX + "O").pos = flange  # the column's middle at the flange
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("ready").id)
