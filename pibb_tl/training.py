@@ -5,7 +5,7 @@ choice of default):
 
 ``reliable`` (the default of :func:`train` and ``pibb-tl train``)
     Margin cost ``J = max(0, m - rho~)`` with ``m = 0.1`` and several
-    independent PI^BB restarts (default 8, seeds spawned from the run's seed);
+    independent PI^BB restarts (default 4, seeds spawned from the run's seed);
     the restart whose final mean has the highest smoothed robustness wins
     (satisfying restarts first). The margin keeps PI^BB improving after the
     first satisfying trajectory, so the weights of an ``or`` decide the route
@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from pibb_tl.logic import Formula
+from pibb_tl.logic.syntax import Or
 from pibb_tl.pibb import PIBB
 from pibb_tl.task import Task, load_task
 
@@ -43,12 +45,13 @@ __all__ = [
     "settings_for",
     "make_cost_function",
     "regions_visited",
+    "route_branches",
     "train",
     "save_result",
 ]
 
 METHODS = ("reliable", "paper")
-DEFAULT_RESTARTS = 8
+DEFAULT_RESTARTS = 4
 DEFAULT_MAX_UPDATES = 200
 #: Margin-mode stopping rule: a restart stops once its best mean cost has not
 #: improved by more than ``min_improvement`` in ``patience`` updates.
@@ -85,6 +88,7 @@ class TrainSettings:
     max_rollouts: int | None = None
     converge_updates: int = 1
     patience: int | None = DEFAULT_PATIENCE
+    branch_routes: bool = True
     samples: int = 20
     eliteness: float = 10.0
     lambda_init: float = 0.05
@@ -121,7 +125,7 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     if method == "reliable":
         values.update(cost_mode=task.cost_mode, margin=task.margin, restarts=DEFAULT_RESTARTS)
     else:
-        values.update(cost_mode="satisfy", restarts=1, patience=None)
+        values.update(cost_mode="satisfy", restarts=1, patience=None, branch_routes=False)
     for key, value in task.pibb.items():
         if key in fields and not (method == "paper" and key == "restarts"):
             values[key] = value
@@ -246,6 +250,7 @@ class RestartSummary:
     wall_time_s: float
     first_satisfied_update: int | None
     curve: list[float]
+    branch: str = ""
 
 
 @dataclasses.dataclass
@@ -291,6 +296,7 @@ class TrainResult:
                     "smooth_robustness": r.smooth_robustness, "cost": r.cost, "updates": r.updates,
                     "rollouts": r.rollouts, "wall_time_s": r.wall_time_s,
                     "first_satisfied_update": r.first_satisfied_update,
+                    "branch": r.branch,
                 }
                 for r in self.restarts
             ],
@@ -396,19 +402,27 @@ def train(
     settings = settings_for(task, method, seed=seed, **overrides)
     if settings.cost_mode != task.cost_mode or settings.margin != task.margin:
         task = task.replace(**{"cost.mode": settings.cost_mode, "cost.margin": settings.margin})
-    cost_fn = make_cost_function(task, backend=backend, workers=workers, seed=seed)
     checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
     if checkpoint_dir is not None:
         _claim_checkpoints(checkpoint_dir, task, settings)
+    branches = route_branches(task.formula) if settings.branch_routes else [task.formula]
+    steered = [task if b == task.formula else task.replace(formula=str(b)) for b in branches]
+    restarts = max(settings.restarts, len(steered))
+    cost_fns: dict[int, Any] = {}
     summaries: list[RestartSummary] = []
     start = time.perf_counter()
     try:
-        for k, restart_seed in enumerate(_restart_seeds(settings.seed, settings.restarts)):
-            summaries.append(
-                _run_restart(task, settings, cost_fn, restart_seed, k, checkpoint_dir, progress, backend)
-            )
+        for k, restart_seed in enumerate(_restart_seeds(settings.seed, restarts)):
+            b = k % len(steered)
+            if b not in cost_fns:
+                cost_fns[b] = make_cost_function(steered[b], backend=backend, workers=workers, seed=seed)
+            summary = _run_restart(task, steered[b], settings, cost_fns[b], restart_seed, k, restarts,
+                                   checkpoint_dir, progress, backend)
+            summary.branch = "" if len(steered) == 1 else str(branches[b])
+            summaries.append(summary)
     finally:
-        cost_fn.close()
+        for fn in cost_fns.values():
+            fn.close()
     wall = time.perf_counter() - start
     # Satisfying restarts first, then the highest smoothed robustness: the
     # margin cost saturates at 0, the robustness keeps ranking.
@@ -423,6 +437,43 @@ def train(
         updates=sum(s.updates for s in summaries), rollouts=sum(s.rollouts for s in summaries),
         wall_time_s=wall, best_restart=best, restarts=summaries,
     )
+
+
+def route_branches(formula: Formula) -> list[Formula]:
+    """The formula once for each operand of its first weighted ``or``, with that ``or`` replaced by it.
+
+    A weighted disjunction states a preference between alternatives (routes).
+    PI^BB alone commits to whichever alternative its first updates happen to
+    find; training some restarts on each alternative makes sure every route
+    is found, so that the weighted robustness of the original formula, which
+    ranks the restarts, decides. Returns ``[formula]`` when it has no weighted
+    ``or``. Only the first one in pre-order is branched (the number of
+    branches would multiply otherwise).
+    """
+    target = next((node for node in _preorder(formula) if isinstance(node, Or) and node.weights), None)
+    if target is None:
+        return [formula]
+    return [_substitute(formula, target, operand) for operand in target.args]
+
+
+def _preorder(formula: Formula):
+    yield formula
+    for child in formula.children:
+        yield from _preorder(child)
+
+
+def _substitute(formula: Formula, target: Formula, replacement: Formula) -> Formula:
+    """``formula`` with the node ``target`` (by identity) replaced."""
+    if formula is target:
+        return replacement
+    changes = {}
+    for field in dataclasses.fields(formula):
+        value = getattr(formula, field.name)
+        if isinstance(value, Formula):
+            changes[field.name] = _substitute(value, target, replacement)
+        elif isinstance(value, tuple) and value and all(isinstance(v, Formula) for v in value):
+            changes[field.name] = tuple(_substitute(v, target, replacement) for v in value)
+    return dataclasses.replace(formula, **changes) if changes else formula
 
 
 def plateau_rule(patience: int | None, min_improvement: float) -> Callable[[PIBB], bool] | None:
@@ -447,14 +498,17 @@ def plateau_rule(patience: int | None, min_improvement: float) -> Callable[[PIBB
 
 def _run_restart(
     task: Task,
+    trained: Task,
     settings: TrainSettings,
     cost_fn: CostFunction,
     seed: int,
     index: int,
+    restarts: int,
     checkpoint_dir: Path | None,
     progress: bool,
     backend: str,
 ) -> RestartSummary:
+    """One PI^BB run on ``trained``'s cost (``task`` steered to one route), judged by ``task``."""
     pibb = PIBB(task.n_params, seed=seed, **settings.pibb_kwargs())
     checkpoint = None
     if checkpoint_dir is not None:
@@ -468,7 +522,7 @@ def _run_restart(
         checkpoint=checkpoint,
         progress=progress,
         callback=plateau_rule(settings.patience, DEFAULT_MIN_IMPROVEMENT),
-        description=f"{task.name} restart {index + 1}/{settings.restarts}",
+        description=f"{task.name} restart {index + 1}/{restarts}",
     )
     curve = [float(c) for c in result.history.mean_cost]
     first = _first_satisfied_update(task, result.history.mean)

@@ -12,7 +12,7 @@ from pibb_tl.training import plateau_rule, regions_visited, settings_for, train
 def test_settings_resolution_order():
     task = load_task("case1")
     reliable = settings_for(task)
-    assert (reliable.cost_mode, reliable.restarts, reliable.margin) == ("margin", 8, pytest.approx(0.1))
+    assert (reliable.cost_mode, reliable.restarts, reliable.margin) == ("margin", 4, pytest.approx(0.1))
     paper = settings_for(task, "paper")
     assert (paper.cost_mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
     # the task file's [pibb] table sits between the defaults and the overrides
