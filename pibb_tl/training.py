@@ -5,11 +5,12 @@ choice of default):
 
 ``reliable`` (the default of :func:`train` and ``pibb-tl train``)
     Margin cost ``J = max(0, m - rho~)`` with ``m = 0.1`` and several
-    independent PI^BB restarts (default 4, seeds spawned from the run's seed);
-    the restart whose final mean has the highest smoothed robustness wins
-    (satisfying restarts first). The margin keeps PI^BB improving after the
-    first satisfying trajectory, so the weights of an ``or`` decide the route
-    instead of whichever side the first updates escaped to.
+    independent PI^BB restarts (default 4, seeds spawned from the run's seed).
+    With a weighted ``or`` in the formula the restarts are spread over its
+    operands (route branching, :func:`route_branches`): restart ``k`` is
+    trained on the formula with that ``or`` replaced by operand ``k mod n``, so
+    that every route is found. The restart that satisfies the original formula
+    with the highest smoothed robustness wins, so the weights decide the route.
 ``paper``
     The paper's method: cost ``J = max(0, -rho~)``, one run, stopped as soon as
     the mean's cost is 0.
