@@ -122,16 +122,20 @@ _cache_lock = threading.Lock()
 _base_spec: mujoco.MjSpec | None = None
 
 
+def _asset(filename: str) -> pathlib.Path:
+    path = pathlib.Path(str(ASSETS_DIR / filename))
+    if not path.is_file():
+        raise FileNotFoundError(_MISSING_ASSET.format(path))
+    return path
+
+
 def scene_path() -> pathlib.Path:
     """Returns the path of the base scene `scene.xml`.
 
     Raises:
       FileNotFoundError: if the package data is missing.
     """
-    path = pathlib.Path(str(ASSETS_DIR / "scene.xml"))
-    if not path.is_file():
-        raise FileNotFoundError(_MISSING_ASSET.format(path))
-    return path
+    return _asset("scene.xml")
 
 
 def model_path() -> pathlib.Path:
@@ -140,10 +144,7 @@ def model_path() -> pathlib.Path:
     Raises:
       FileNotFoundError: if the package data is missing.
     """
-    path = pathlib.Path(str(ASSETS_DIR / "ur5e.xml"))
-    if not path.is_file():
-        raise FileNotFoundError(_MISSING_ASSET.format(path))
-    return path
+    return _asset("ur5e.xml")
 
 
 def region_name(name: str) -> str:
