@@ -15,8 +15,10 @@ task's formula on the executed trajectory and terminates::
 =====================  =======================================================
 ``robustness``         exact robustness of the executed trajectory (m)
 ``smooth_robustness``  smoothed robustness ``rho~`` (task's ``k1``, ``k2``) (m)
-``cost``               ``max(0, -rho~)`` ("satisfy") or ``max(0, m - rho~)``
+``cost``               ``cost_robustness + cost_path`` (``reward = -cost``)
+``cost_robustness``    ``max(0, -rho~)`` ("satisfy") or ``max(0, m - rho~)``
                        ("margin m"), the task's cost mode
+``cost_path``          ``task.path_weight`` x path length (0 by default)
 ``satisfied``          ``robustness > 0``
 ``trajectory``         ``(T, D)`` executed trajectory in task coordinates (m)
 ``planned_trajectory`` ``(T, D)`` the DMP's output (m)
@@ -197,11 +199,15 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
         task = self.task
         rho = float(task.robustness(executed))
         rho_s = float(task.robustness(executed, smooth=True))
-        cost = float(task.cost_from_smooth_robustness(rho_s))
+        cost_robustness = float(task.cost_from_smooth_robustness(rho_s))
+        cost_path = float(task.path_cost(executed))
+        cost = cost_robustness + cost_path
         info: dict[str, Any] = {
             "robustness": rho,
             "smooth_robustness": rho_s,
             "cost": cost,
+            "cost_robustness": cost_robustness,
+            "cost_path": cost_path,
             "satisfied": bool(rho > 0.0),
             "trajectory": executed,
             "planned_trajectory": planned,

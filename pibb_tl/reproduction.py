@@ -101,7 +101,7 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
     """Run every experiment of the reproduction for ``seeds``."""
     from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
 
-    case1 = load_task("case1").replace(**{"cost.mode": "satisfy"})
+    case1 = load_task("case1").replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
     jobs: list[tuple[str, str, Callable[[int], Run]]] = []
     for optimizer in ("PI^BB", "CMA-ES"):
         jobs.append(("case1 wTLTL (paper)", optimizer,
@@ -109,7 +109,7 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
         jobs.append(("case1 conventional", optimizer,
                      lambda s, o=optimizer: _direct_run("case1 conventional", o, case1, _conventional_cost_fn(case1), s, max_updates)))
     for variant in ("case2-prefer-a", "case2-prefer-b"):
-        paper_task = load_task(variant).replace(**{"cost.mode": "satisfy"})
+        paper_task = load_task(variant).replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
         for optimizer in ("PI^BB", "CMA-ES"):
             name = f"{variant} (paper)"
             jobs.append((name, optimizer, lambda s, o=optimizer, t=paper_task, n=name:

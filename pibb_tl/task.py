@@ -60,7 +60,7 @@ _TOP_KEYS = {
 _REQUIRED_KEYS = ("name", "dimension", "start", "goal", "duration", "dt", "formula")
 _DMP_KEYS = {"basis", "alpha_z", "beta_z", "scaling", "amplitude"}
 _SMOOTHING_KEYS = {"k1", "k2"}
-_COST_KEYS = {"mode", "margin"}
+_COST_KEYS = {"mode", "margin", "path_length"}
 #: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
 PIBB_KEYS = {
     "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
@@ -133,6 +133,10 @@ class Task:
         ``J = max(0, margin - rho~)`` (default) or ``J = max(0, -rho~)`` (the paper).
     margin : float
         Margin of the ``margin`` mode, in metres.
+    path_weight : float
+        Cost per metre of path length added to ``J`` (task file
+        ``[cost] path_length``, default 0: the SPEC's cost exactly). A small
+        weight keeps PI^BB from wandering once the formula is satisfied.
     pibb : Mapping[str, Any]
         ``[pibb]`` settings of the task file (see :data:`PIBB_KEYS`).
     description, source : str
@@ -160,6 +164,7 @@ class Task:
     k2: float = DEFAULT_K2
     cost_mode: str = "margin"
     margin: float = DEFAULT_MARGIN
+    path_weight: float = 0.0
     pibb: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     description: str = ""
     source: str = "<dict>"
@@ -239,9 +244,17 @@ class Task:
         cost = np.maximum(0.0, offset - np.asarray(rho_smooth, dtype=float))
         return float(cost) if cost.ndim == 0 else cost
 
+    def path_cost(self, Y: np.ndarray) -> float | np.ndarray:
+        """``path_weight`` times the length (m) of trajectories ``Y`` (``(T, D)`` or ``(M, T, D)``)."""
+        Y = np.asarray(Y, dtype=float)
+        if self.path_weight == 0.0:
+            return 0.0 if Y.ndim == 2 else np.zeros(Y.shape[0])
+        length = np.linalg.norm(np.diff(Y, axis=-2), axis=-1).sum(axis=-1)
+        return self.path_weight * (float(length) if Y.ndim == 2 else length)
+
     def cost(self, Y: np.ndarray) -> float | np.ndarray:
-        """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``."""
-        return self.cost_from_smooth_robustness(self.robustness(Y, smooth=True))
+        """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``, plus :meth:`path_cost`."""
+        return self.cost_from_smooth_robustness(self.robustness(Y, smooth=True)) + self.path_cost(Y)
 
     def replace(self, **changes: Any) -> Task:
         """A copy with some fields changed (re-validated through :meth:`from_dict`)."""
@@ -277,7 +290,7 @@ class Task:
                 "scaling": self.scaling,
             },
             "smoothing": {"k1": self.k1, "k2": self.k2},
-            "cost": {"mode": self.cost_mode, "margin": self.margin},
+            "cost": {"mode": self.cost_mode, "margin": self.margin, "path_length": self.path_weight},
             "pibb": dict(self.pibb),
         }
         if self.description:
@@ -426,6 +439,9 @@ class _TaskReader:
         cost = self.table(data.get("cost", {}), "cost", _COST_KEYS)
         cost_mode = self.choice(cost.get("mode", DEFAULT_COST_MODE), "cost.mode", COST_MODES)
         margin = self.number(cost.get("margin", DEFAULT_MARGIN), "cost.margin", positive=True)
+        path_weight = self.number(cost.get("path_length", 0.0), "cost.path_length")
+        if path_weight < 0:
+            raise self.fail("cost.path_length", f"must be >= 0, got {path_weight}")
 
         pibb = dict(self.table(data.get("pibb", {}), "pibb", PIBB_KEYS))
         for key, value in pibb.items():
@@ -447,7 +463,7 @@ class _TaskReader:
             human_workspace=human_region, robot=robot, plane_height=plane_height,
             n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
             amplitude=amplitude, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
-            pibb=pibb, description=description, source=self.source,
+            path_weight=path_weight, pibb=pibb, description=description, source=self.source,
         )
         try:
             task.formula  # noqa: B018 - parse now, so a bad formula fails at load time

@@ -12,8 +12,8 @@ choice of default):
     that every route is found. The restart that satisfies the original formula
     with the highest smoothed robustness wins, so the weights decide the route.
 ``paper``
-    The paper's method: cost ``J = max(0, -rho~)``, one run, stopped as soon as
-    the mean's cost is 0.
+    The paper's method: cost ``J = max(0, -rho~)`` (no path-length term), one
+    run, stopped as soon as the mean's cost is 0.
 
 The optimizer never sees the task: it gets a function from a batch of
 parameter vectors ``(M, P)`` to costs ``(M,)``. For kinematic tasks that
@@ -83,6 +83,7 @@ class TrainSettings:
     method: str = "reliable"
     cost_mode: str = "margin"
     margin: float = 0.1
+    path_length: float = 0.0
     restarts: int = DEFAULT_RESTARTS
     seed: int = 0
     max_updates: int = DEFAULT_MAX_UPDATES
@@ -124,9 +125,11 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     fields = {f.name for f in dataclasses.fields(TrainSettings)}
     values: dict[str, Any] = {"method": method}
     if method == "reliable":
-        values.update(cost_mode=task.cost_mode, margin=task.margin, restarts=DEFAULT_RESTARTS)
+        values.update(cost_mode=task.cost_mode, margin=task.margin, path_length=task.path_weight,
+                      restarts=DEFAULT_RESTARTS)
     else:
-        values.update(cost_mode="satisfy", restarts=1, patience=None, branch_routes=False)
+        # The paper's cost exactly: no path-length term.
+        values.update(cost_mode="satisfy", path_length=0.0, restarts=1, patience=None, branch_routes=False)
     for key, value in task.pibb.items():
         if key in fields and not (method == "paper" and key == "restarts"):
             values[key] = value
@@ -346,7 +349,7 @@ def evaluate(task: Task, theta: np.ndarray, *, backend: str = "auto") -> dict[st
         Y = task.dmp.positions(theta)
         rho, rho_s = task.robustness(Y), task.robustness(Y, smooth=True)
         return {"trajectory": Y, "robustness": rho, "smooth_robustness": rho_s,
-                "cost": float(task.cost_from_smooth_robustness(rho_s)), "satisfied": rho > 0}
+                "cost": float(task.cost_from_smooth_robustness(rho_s) + task.path_cost(Y)), "satisfied": rho > 0}
     import gymnasium as gym
 
     import pibb_tl.envs  # noqa: F401
@@ -401,8 +404,10 @@ def train(
     """
     task = load_task(task)
     settings = settings_for(task, method, seed=seed, **overrides)
-    if settings.cost_mode != task.cost_mode or settings.margin != task.margin:
-        task = task.replace(**{"cost.mode": settings.cost_mode, "cost.margin": settings.margin})
+    cost = {"cost.mode": settings.cost_mode, "cost.margin": settings.margin,
+            "cost.path_length": settings.path_length}
+    if (task.cost_mode, task.margin, task.path_weight) != tuple(cost.values()):
+        task = task.replace(**cost)
     checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
     if checkpoint_dir is not None:
         _claim_checkpoints(checkpoint_dir, task, settings)

@@ -156,3 +156,38 @@ def test_wrong_trajectory_shape_is_a_clear_error():
     task = Task.from_dict(MINIMAL)
     with pytest.raises(ValueError, match=r"shape \(T, 2\)"):
         task.robustness(np.zeros((101, 3)))
+
+
+def test_path_cost_is_weight_times_length():
+    task = Task.from_dict(_with(cost={"mode": "margin", "margin": 0.1, "path_length": 0.5}))
+    t = np.linspace(0, 1, 101)[:, None]
+    Y = np.hstack([3 * t, 4 * t])                      # a straight 5 m path
+    assert task.path_cost(Y) == pytest.approx(0.5 * 5.0)
+    assert np.allclose(task.path_cost(np.stack([Y, 2 * Y])), [2.5, 5.0])
+    assert task.cost(Y) == pytest.approx(max(0.0, 0.1 - task.robustness(Y, smooth=True)) + 2.5)
+    with pytest.raises(TaskFileError, match="cost.path_length"):
+        Task.from_dict(_with(cost={"path_length": -1.0}))
+
+
+def test_environment_reward_terms_add_up():
+    import gymnasium as gym
+
+    import pibb_tl  # noqa: F401 - registers the environments
+
+    env = gym.make("pibb_tl/PointDMP-v0", task="case1")
+    env.reset(seed=0)
+    theta = np.random.default_rng(0).normal(scale=30.0, size=20)
+    _, reward, terminated, _, info = env.step(theta)
+    assert terminated and reward == pytest.approx(-info["cost"])
+    assert info["cost"] == pytest.approx(info["cost_robustness"] + info["cost_path"])
+    task = load_task("case1")
+    assert info["cost_path"] == pytest.approx(task.path_cost(info["trajectory"])) and info["cost_path"] > 0
+
+
+def test_paper_method_uses_the_papers_cost():
+    from pibb_tl.training import settings_for
+
+    task = load_task("case1")
+    assert task.path_weight > 0
+    paper = settings_for(task, "paper")
+    assert (paper.cost_mode, paper.path_length) == ("satisfy", 0.0)
