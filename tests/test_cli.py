@@ -99,3 +99,12 @@ def test_render_writes_a_readable_mp4(tmp_path, capsys):
     # 1 s of motion at the environment's 30 frames/s, plus the first frame
     assert 25 <= len(frames) <= 40
     assert frames.std() > 5 and np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 0.1
+
+
+def test_reproduce_subcommand(tmp_path, capsys):
+    out = tmp_path / "repro"
+    assert main(["reproduce", "--seeds", "1", "--out", str(out), "--quiet", "--max-updates", "400"]) == EXIT_SATISFIED
+    printed = capsys.readouterr().out
+    assert "| case1 wTLTL (paper) | PI^BB | 1/1 |" in printed
+    assert (out / "results.md").read_text() in printed
+    assert main(["reproduce", "--seeds", "0", "--out", str(out)]) == EXIT_BAD_INPUT
