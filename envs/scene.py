@@ -25,7 +25,9 @@ geometry to it:
   pass over it; for a 3-D task the shape itself.
 * the human workspace (`task.human_workspace`, optional) becomes a shaded,
   non-colliding flat box (or disc) lying on the table, named
-  ``human_workspace``, from its x-y footprint.
+  ``human_workspace``, from its x-y footprint; for a planar task every region
+  also gets a faint footprint on the table, ``footprint/<name>``, so that a
+  camera at an angle shows which region lies in the human workspace.
 
 `task` is duck-typed: `regions` (dict name -> object with `to_dict()`, the
 task file's fields: ``{"shape": "sphere" | "box" | "cylinder", "center": [...],
@@ -54,6 +56,7 @@ __all__ = [
     "CAMERA",
     "EE_SITE",
     "HUMAN_WORKSPACE",
+    "FOOTPRINT_PREFIX",
     "OBSTACLE_CLEARANCE",
     "OBSTACLE_PREFIX",
     "REGION_GROUP",
@@ -77,6 +80,8 @@ REGION_PREFIX = "region/"
 OBSTACLE_PREFIX = "obstacle/"
 #: Geom name of the shaded human workspace.
 HUMAN_WORKSPACE = "human_workspace"
+FOOTPRINT_PREFIX = "footprint/"
+_FOOTPRINT_ALPHA = 0.3
 #: Planar obstacles rise this far (m) above the end-effector plane: above the
 #: flange and wrist 3 (the end effector goes around), below wrist 2 (about
 #: 0.045 m), wrist 1 and the forearm (about 0.06 m), which may pass over.
@@ -208,6 +213,12 @@ def build_spec(task: Any | None = None) -> mujoco.MjSpec:
             rgb = _REGION_COLOURS[colour % len(_REGION_COLOURS)]
             colour += 1
             _add_region(world, REGION_PREFIX + name, fields, dimension, plane_height, (*rgb, _REGION_ALPHA))
+            if dimension == 2:
+                # The region's shadow on the table: seen at an angle, a disc at
+                # plane height is displaced by perspective, and the footprint
+                # shows where it lies relative to the human workspace.
+                _add_flat(world, FOOTPRINT_PREFIX + name, fields, z=3 * _WORKSPACE_HALF_THICKNESS,
+                          half_thickness=_WORKSPACE_HALF_THICKNESS, rgba=(*rgb, _FOOTPRINT_ALPHA))
     workspace = getattr(task, "human_workspace", None)
     if workspace is not None:
         fields = _region_fields(workspace, dimension, "human_workspace")
