@@ -78,3 +78,24 @@ def test_an_output_folder_refuses_another_runs_checkpoints(tmp_path):
         train("case1", seed=0, out_dir=tmp_path, progress=False, max_updates=5)
     with pytest.raises(RunMismatchError, match="settings.seed differs"):
         train("case1", method="paper", seed=1, out_dir=tmp_path, progress=False, max_updates=5)
+
+
+def test_a_3d_task_trains_end_to_end():
+    import gymnasium as gym
+
+    from pibb_tl.task import Task
+
+    task = Task.from_dict({
+        "name": "reach-3d", "dimension": 3, "start": [0.0, 0.0, 0.0], "goal": [1.0, 1.0, 1.0],
+        "duration": 1.0, "dt": 0.01, "formula": "F A & G !O & G (z > -0.05)",
+        "regions": {"A": {"shape": "sphere", "center": [0.2, 0.6, 0.7], "radius": 0.1}},
+        "obstacles": {"O": {"shape": "box", "center": [0.5, 0.5, 0.5], "half_size": [0.1, 0.1, 0.1]}},
+    })
+    result = train(task, seed=0, progress=False, restarts=1, max_updates=400)
+    assert result.satisfied and result.route == ["A"]
+    assert result.trajectory.shape == (101, 3)
+    env = gym.make("pibb_tl/PointDMP-v0", task=task)
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(result.theta)
+    assert info["satisfied"] and info["robustness"] == pytest.approx(result.robustness)
+    assert reward == pytest.approx(-info["cost"])
