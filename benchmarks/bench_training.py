@@ -26,6 +26,7 @@ import numpy as np
 
 import pibb_tl
 from pibb_tl.pibb import PIBB
+from pibb_tl.training import first_satisfied_update, make_cost_function
 
 PAPER_CASE1_SECONDS = 6.94
 
@@ -38,17 +39,14 @@ def time_to_first_satisfaction(seed: int, max_updates: int = 1000) -> tuple[floa
     so the measurement adds no robustness evaluations to the timed loop.
     """
     task = pibb_tl.load_task("case1").replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
-    cost_fn = lambda thetas: task.cost(task.dmp.positions(thetas))  # noqa: E731
+    cost_fn = make_cost_function(task, backend="kinematic")
     stamps: list[float] = []
     pibb = PIBB(task.n_params, seed=seed, lambda_init=0.05, lambda_min=0.05, samples=20, eliteness=10)
     start = time.perf_counter()
     result = pibb.optimize(cost_fn, max_updates=max_updates, progress=False,
                            callback=lambda _: stamps.append(time.perf_counter() - start))
-    rho = task.robustness(task.dmp.positions(np.asarray(result.history.mean)))
-    hits = np.flatnonzero(rho > 0)
-    if not hits.size:
-        return None, None
-    return stamps[hits[0]], int(hits[0]) + 1
+    first = first_satisfied_update(task, result.history.mean)
+    return (None, None) if first is None else (stamps[first - 1], first)
 
 
 def _per_call(fn, n: int = 500) -> float:

@@ -29,7 +29,7 @@ from pibb_tl import plots
 from pibb_tl.baselines import conventional_cost, optimize_cmaes
 from pibb_tl.pibb import PIBB
 from pibb_tl.task import Task, load_task
-from pibb_tl.training import regions_visited, train
+from pibb_tl.training import first_satisfied_update, make_cost_function, regions_visited, train
 
 __all__ = ["Run", "run_experiments", "write_report", "reproduce"]
 
@@ -61,22 +61,10 @@ class Run:
         return data
 
 
-def _first_satisfied(task: Task, means: Sequence[np.ndarray]) -> int | None:
-    if not len(means):
-        return None
-    rho = np.atleast_1d(task.robustness(task.dmp.positions(np.asarray(means))))
-    hits = np.flatnonzero(rho > 0)
-    return int(hits[0]) + 1 if hits.size else None
-
-
 def _conventional_cost_fn(task: Task) -> Callable[[np.ndarray], np.ndarray]:
     obstacles = [task.regions[n] for n in task.obstacles]
     targets = [task.regions[n] for n in ("A", "B")]
     return lambda thetas: conventional_cost(task.dmp.positions(thetas), obstacles, targets, task.dt)
-
-
-def _wtltl_cost_fn(task: Task) -> Callable[[np.ndarray], np.ndarray]:
-    return lambda thetas: task.cost(task.dmp.positions(thetas))
 
 
 def _direct_run(experiment: str, optimizer: str, task: Task, cost_fn, seed: int, max_updates: int) -> Run:
@@ -92,7 +80,7 @@ def _direct_run(experiment: str, optimizer: str, task: Task, cost_fn, seed: int,
     rho = float(task.robustness(Y))
     return Run(
         experiment, optimizer, seed, rho > 0, rho, regions_visited(task, Y), int(result.updates),
-        int(result.rollouts), float(result.wall_time_s), _first_satisfied(task, result.history.mean),
+        int(result.rollouts), float(result.wall_time_s), first_satisfied_update(task, result.history.mean),
         [float(c) for c in result.history.mean_cost], Y,
     )
 
@@ -105,7 +93,7 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
     jobs: list[tuple[str, str, Callable[[int], Run]]] = []
     for optimizer in ("PI^BB", "CMA-ES"):
         jobs.append(("case1 wTLTL (paper)", optimizer,
-                     lambda s, o=optimizer: _direct_run("case1 wTLTL (paper)", o, case1, _wtltl_cost_fn(case1), s, max_updates)))
+                     lambda s, o=optimizer: _direct_run("case1 wTLTL (paper)", o, case1, make_cost_function(case1, backend="kinematic"), s, max_updates)))
         jobs.append(("case1 conventional", optimizer,
                      lambda s, o=optimizer: _direct_run("case1 conventional", o, case1, _conventional_cost_fn(case1), s, max_updates)))
     for variant in ("case2-prefer-a", "case2-prefer-b"):
@@ -113,7 +101,7 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
         for optimizer in ("PI^BB", "CMA-ES"):
             name = f"{variant} (paper)"
             jobs.append((name, optimizer, lambda s, o=optimizer, t=paper_task, n=name:
-                         _direct_run(n, o, t, _wtltl_cost_fn(t), s, max_updates)))
+                         _direct_run(n, o, t, make_cost_function(t, backend="kinematic"), s, max_updates)))
         jobs.append((f"{variant} (reliable)", "PI^BB", lambda s, v=variant: _reliable_run(v, s, max_updates)))
 
     runs: list[Run] = []

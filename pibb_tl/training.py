@@ -47,6 +47,7 @@ __all__ = [
     "make_cost_function",
     "regions_visited",
     "route_branches",
+    "first_satisfied_update",
     "train",
     "save_result",
 ]
@@ -254,6 +255,7 @@ class RestartSummary:
     wall_time_s: float
     first_satisfied_update: int | None
     curve: list[float]
+    trajectory: np.ndarray
     branch: str = ""
 
 
@@ -434,12 +436,13 @@ def train(
     # margin cost saturates at 0, the robustness keeps ranking.
     best = max(range(len(summaries)), key=lambda i: (summaries[i].satisfied, summaries[i].smooth_robustness))
     chosen = summaries[best]
-    final = evaluate(task, chosen.theta, backend=backend)
+    # Each restart was already measured with the task's own formula; the
+    # chosen one is not run again.
     return TrainResult(
-        task=task, settings=settings, theta=chosen.theta, trajectory=np.asarray(final["trajectory"]),
-        robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
-        cost=float(final["cost"]), satisfied=bool(final["satisfied"]),
-        route=regions_visited(task, final["trajectory"]),
+        task=task, settings=settings, theta=chosen.theta, trajectory=chosen.trajectory,
+        robustness=chosen.robustness, smooth_robustness=chosen.smooth_robustness,
+        cost=chosen.cost, satisfied=chosen.satisfied,
+        route=regions_visited(task, chosen.trajectory),
         updates=sum(s.updates for s in summaries), rollouts=sum(s.rollouts for s in summaries),
         wall_time_s=wall, best_restart=best, restarts=summaries,
     )
@@ -531,17 +534,18 @@ def _run_restart(
         description=f"{task.name} restart {index + 1}/{restarts}",
     )
     curve = [float(c) for c in result.history.mean_cost]
-    first = _first_satisfied_update(task, result.history.mean)
+    first = first_satisfied_update(task, result.history.mean)
     final = evaluate(task, result.theta, backend=backend)
     return RestartSummary(
         seed=seed, theta=np.asarray(result.theta), cost=float(final["cost"]),
         robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
         satisfied=bool(final["satisfied"]), updates=int(result.updates), rollouts=int(result.rollouts),
         wall_time_s=float(result.wall_time_s), first_satisfied_update=first, curve=curve,
+        trajectory=np.asarray(final["trajectory"]),
     )
 
 
-def _first_satisfied_update(task: Task, mean_thetas) -> int | None:
+def first_satisfied_update(task: Task, mean_thetas) -> int | None:
     """First update (1-based) whose mean trajectory satisfies the formula exactly.
 
     Computed on the planned (kinematic) trajectory of each update's mean: for
