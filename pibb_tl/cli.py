@@ -105,7 +105,7 @@ def _load_theta(path: Path, n_params: int) -> np.ndarray:
         theta = np.load(path, allow_pickle=False)
     except Exception as exc:  # numpy raises several types for a bad file
         raise _BadInput(f"--theta {path}: not a .npy array ({exc})") from None
-    theta = np.asarray(theta, dtype=float).reshape(-1) if theta.ndim <= 1 else theta
+    theta = np.asarray(theta, dtype=float)
     if theta.shape != (n_params,):
         raise _BadInput(f"--theta {path}: expected {n_params} parameters for this task, got shape {theta.shape}")
     if not np.all(np.isfinite(theta)):
