@@ -16,6 +16,26 @@ where ``a`` is the forcing scale of the dimension: ``g - y0`` (the paper), a
 user amplitude, or 1. Time is in seconds, positions in the units of ``start``
 and ``goal`` (metres for the paper's cases).
 
+**The length parameterization** (``scaling="length"``, the default of a task;
+SPEC section 1, revision 2). The paper's ``a = g - y0`` gives ``theta`` no unit
+(a unit weight moves the path by ``|g - y0|`` times a number that also differs
+between early and late basis functions) and makes a dimension with
+``start == goal`` immobile. With ``scaling="length"`` the forcing of basis
+function ``i`` is instead divided by the peak of its own position response,
+
+.. math::
+
+    f(s) = \sum_i \frac{\theta_i}{p_i} \frac{\psi_i(s)\, s}{\sum_l \psi_l(s)},
+    \qquad p_i = \max_t |y_i(t)|,
+
+where ``y_i`` is the displacement that a unit, unscaled weight on basis
+function ``i`` causes. So **theta_i = 1 moves the path by exactly one length
+unit (1 m) at the peak of basis function i's displacement**, for every basis
+function, every dimension, every start and goal. The response no longer
+depends on ``g - y0``, so the same ``theta`` re-targets to a new start or goal
+as the same displacement added to the new unforced (theta = 0) path, which is
+still the closed-form critically damped spring.
+
 For a fixed start and goal the system is linear in ``theta``, so the whole
 trajectory is affine in ``theta``:
 
@@ -46,7 +66,7 @@ from numpy.typing import ArrayLike
 
 __all__ = ["DMP", "DMPRollout", "ImmobileDimensionWarning", "SCALINGS"]
 
-SCALINGS: tuple[str, ...] = ("g-y0", "amplitude", "none")
+SCALINGS: tuple[str, ...] = ("g-y0", "amplitude", "none", "length")
 
 # Phase value reached at t = duration when alpha_s is not given (SPEC section 1).
 FINAL_PHASE: float = 0.01
@@ -76,6 +96,10 @@ ERR_AMPLITUDE_UNUSED = "amplitude is only used with scaling='amplitude'; got sca
 ERR_SUBSTEPS = "substeps must be a positive integer; got {substeps!r}"
 ERR_THETA_SHAPE = "theta must have shape ({n_params},) or (M, {n_params}) (D={dims} dimensions x {n_basis} basis functions, dimension-major); got shape {shape}"
 ERR_THETA_FINITE = "theta must be finite (no NaN or inf); got non-finite values in the samples at rows {rows}"
+ERR_FIT_SHAPE = "demonstration must have shape (N, {dims}) with N >= 2 samples of the DMP's {dims} dimensions; got shape {shape}"
+ERR_FIT_FINITE = "demonstration must be finite (no NaN or inf); bad samples at rows {rows}"
+ERR_FIT_TIMES = "times must be {n} increasing finite seconds, one per demonstration sample; got {what}"
+ERR_FIT_RIDGE = "ridge must be a non-negative finite number; got {value!r}"
 WARN_IMMOBILE = (
     "dimension(s) {dims} of the DMP have start == goal; with scaling='g-y0' the forcing term is "
     "multiplied by g - y0 = 0, so these dimensions cannot move whatever theta is. "
@@ -157,11 +181,13 @@ class DMP:
         Spring-damper gain.
     beta_z : float, optional
         Spring gain; default ``alpha_z / 4`` (critically damped).
-    scaling : {"g-y0", "amplitude", "none"}, default "g-y0"
-        Forcing scale ``a`` per dimension: ``g - y0`` (Ijspeert et al.; a
-        dimension with ``start == goal`` then cannot move and an
+    scaling : {"g-y0", "amplitude", "none", "length"}, default "g-y0"
+        Forcing scale ``a`` per dimension: ``g - y0`` (Ijspeert et al. and
+        the paper; a dimension with ``start == goal`` then cannot move and an
         :class:`ImmobileDimensionWarning` is issued), the user's
-        ``amplitude``, or 1.
+        ``amplitude``, 1, or ``"length"``: each basis function normalised so
+        that a unit weight moves the path by one length unit at its peak
+        (see the module docstring; the default of :class:`pibb_tl.Task`).
     amplitude : float or array_like, shape (D,), optional
         Per-dimension forcing scale, required by (and only allowed with)
         ``scaling="amplitude"``.
@@ -391,6 +417,15 @@ class DMP:
         u_s = u[::sub]
         out_v = out_z / tau
         out_a = (-az * bz * out_e - az * out_z + u_s) / tau**2
+        # Per-basis gain: 1, or for "length" the inverse peak displacement of
+        # the unit response, so that every weight is measured in metres.
+        gain = np.ones(kappa)
+        if self._scaling == "length":
+            gain = 1.0 / np.abs(out_e[:, dims:]).max(axis=0)
+        self._gain = gain
+        out_e[:, dims:] *= gain
+        out_v[:, dims:] *= gain
+        out_a[:, dims:] *= gain
 
         self._y0 = self._goal[None, :] + out_e[:, :dims]
         self._v0 = out_v[:, :dims].copy()
@@ -483,7 +518,62 @@ class DMP:
         arr = self._check_theta(theta)
         b = self.basis(self.phase(self._times))  # (T, kappa)
         th = arr.reshape(arr.shape[:-1] + (self.dimension, self._n_basis))
-        return np.einsum("...dk,tk->...td", th, b) * self._scale
+        return np.einsum("...dk,tk->...td", th, b * self._gain) * self._scale
+
+    def fit(self, demo: ArrayLike, times: ArrayLike | None = None, *, ridge: float = 1e-8) -> np.ndarray:
+        r"""Least-squares ``theta`` whose positions follow a demonstrated path.
+
+        The positions are affine in ``theta`` (``Y = Y0 + theta R``), so the
+        fit is the ridge-regularised linear least-squares problem
+
+        .. math:: \min_\theta \|Y_0 + \theta R - Y_{demo}\|^2 + \mathrm{ridge}\, \|\theta\|^2 \cdot \|R\|_F^2 / P
+
+        solved exactly. The demonstration is resampled (linear interpolation)
+        to the DMP's sample times first. It need not start at ``start`` or end
+        at ``goal``, but the unforced part is fixed, so a demo that does not
+        will be matched only in the least-squares sense.
+
+        Parameters
+        ----------
+        demo : array_like, shape (N, D)
+            Demonstrated positions, in the units of start/goal.
+        times : array_like, shape (N,), optional
+            Their times in seconds, increasing; default: evenly spaced over
+            ``[0, duration]``.
+        ridge : float, default 1e-8
+            Relative Tikhonov weight (dimensionless; 0 = plain least squares).
+
+        Returns
+        -------
+        numpy.ndarray, shape (P,)
+
+        Raises
+        ------
+        ValueError
+            A demonstration of the wrong shape, with NaN/inf, bad times, or a
+            negative ridge.
+        """
+        Y = np.asarray(demo, dtype=float)
+        if Y.ndim != 2 or Y.shape[1] != self.dimension or Y.shape[0] < 2:
+            raise ValueError(ERR_FIT_SHAPE.format(dims=self.dimension, shape=np.shape(demo)))
+        bad = np.flatnonzero(~np.isfinite(Y).all(axis=1))
+        if bad.size:
+            raise ValueError(ERR_FIT_FINITE.format(rows=bad[:10].tolist()))
+        if times is None:
+            t = np.linspace(0.0, self._duration, Y.shape[0])
+        else:
+            t = np.asarray(times, dtype=float)
+            if t.shape != (Y.shape[0],) or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
+                raise ValueError(ERR_FIT_TIMES.format(n=Y.shape[0], what=np.array2string(t, threshold=6)))
+        r = float(ridge)
+        if not math.isfinite(r) or r < 0:
+            raise ValueError(ERR_FIT_RIDGE.format(value=ridge))
+        target = np.column_stack([np.interp(self._times, t, Y[:, d]) for d in range(self.dimension)])
+        rhs = (target - self._y0).reshape(-1)
+        R = self._r_pos
+        gram = R @ R.T
+        gram[np.diag_indices_from(gram)] += r * np.trace(gram) / max(1, R.shape[0])
+        return np.linalg.solve(gram, R @ rhs)
 
     # ------------------------------------------------------------- properties
     @property

@@ -52,6 +52,14 @@ class Region(Protocol):
     def signed_distance(self, P: np.ndarray) -> np.ndarray:
         """Signed distance of points ``P`` of shape ``(..., D)``; negative inside."""
 
+    @property
+    def inradius(self) -> float:
+        """Radius of the largest ball inside the region (m): its size as a feature."""
+
+    @property
+    def half_extent(self) -> tuple[float, ...]:
+        """Half the side lengths of the region's axis-aligned bounding box (m), one per axis."""
+
     def to_dict(self) -> dict:
         """The task-file (TOML) fields of the region."""
 
@@ -133,6 +141,16 @@ class Sphere:
         P = _points(P, self.dimension)
         return _offset_norm(P, self.center, self.dimension) - self.radius
 
+    @property
+    def inradius(self) -> float:
+        """The radius (m)."""
+        return self.radius
+
+    @property
+    def half_extent(self) -> tuple[float, ...]:
+        """``(r,) * D`` (m)."""
+        return (self.radius,) * self.dimension
+
     def to_dict(self) -> dict:
         """Task-file fields: shape, center, radius."""
         return {"shape": "sphere", "center": list(self.center), "radius": self.radius}
@@ -188,6 +206,16 @@ class Box:
             outside = q if outside is None else outside + q
         return np.sqrt(outside) + np.minimum(inside, 0.0)
 
+    @property
+    def inradius(self) -> float:
+        """The smallest half size (m)."""
+        return min(self.half_size)
+
+    @property
+    def half_extent(self) -> tuple[float, ...]:
+        """The half sizes (m)."""
+        return self.half_size
+
     def to_dict(self) -> dict:
         """Task-file fields: shape, center, half_size."""
         return {"shape": "box", "center": list(self.center), "half_size": list(self.half_size)}
@@ -241,6 +269,18 @@ class Cylinder:
         d_z = np.abs(P[..., 2] - self.center[2]) - self.half_height
         outside = np.hypot(np.maximum(d_r, 0.0), np.maximum(d_z, 0.0))
         return outside + np.minimum(np.maximum(d_r, d_z), 0.0)
+
+    @property
+    def inradius(self) -> float:
+        """The radius, or the half height if smaller (3-D) (m)."""
+        if self.dimension == 2 or self.half_height is None:
+            return self.radius
+        return min(self.radius, self.half_height)
+
+    @property
+    def half_extent(self) -> tuple[float, ...]:
+        """``(r, r)``, and the half height along z in 3-D (m)."""
+        return (self.radius, self.radius) if self.dimension == 2 else (self.radius, self.radius, self.half_height)
 
     def to_dict(self) -> dict:
         """Task-file fields: shape, center, radius and (if set) half_height."""

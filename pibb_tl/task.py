@@ -27,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from pibb_tl.dmp import DMP
+from pibb_tl.dmp import DMP, SCALINGS
 from pibb_tl.logic import DEFAULT_K1, DEFAULT_K2, Formula, FormulaSyntaxError, parse
 from pibb_tl.regions import Region, region_from_dict
+from pibb_tl.scales import TaskScales, task_scales
 
 __all__ = [
     "Task",
@@ -47,8 +48,16 @@ ROBOTS = ("point", "ur5e")
 #: satisfying trajectory, which leaves the route of a weighted ``or`` to chance;
 #: ``margin`` keeps improving (see docs/training.md for the measurements).
 DEFAULT_COST_MODE = "margin"
-#: Default margin of the ``margin`` cost mode, in the task's units (metres).
+#: Margin of a :class:`Task` built directly (a task file derives its own from
+#: the task's scales, :mod:`pibb_tl.scales`), in metres.
 DEFAULT_MARGIN = 0.1
+#: Default DMP parameterization of a task: a unit weight is one metre of
+#: displacement (:mod:`pibb_tl.dmp`). ``--method paper`` uses ``"g-y0"``.
+DEFAULT_SCALING = "length"
+#: Default cost per metre of path (dimensionless: metres of robustness per
+#: metre of path). It keeps PI^BB from wandering once the formula is
+#: satisfied; ``--method paper`` uses 0 (docs/training.md).
+DEFAULT_PATH_WEIGHT = 0.02
 
 # Keys of a task file and of its tables. Anything else is a typo or a key from
 # a newer version; both deserve an error rather than being silently ignored.
@@ -61,6 +70,8 @@ _REQUIRED_KEYS = ("name", "dimension", "start", "goal", "duration", "dt", "formu
 _DMP_KEYS = {"basis", "alpha_z", "beta_z", "scaling", "amplitude"}
 _SMOOTHING_KEYS = {"k1", "k2"}
 _COST_KEYS = {"mode", "margin", "path_length"}
+#: Settings of the method rather than of the task: defaults a method may pick.
+_METHOD_KEYS = {"dmp.scaling", "smoothing.k1", "smoothing.k2", "cost.mode", "cost.margin", "cost.path_length"}
 #: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
 PIBB_KEYS = {
     "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
@@ -126,21 +137,32 @@ class Task:
     plane_height : float
         Height (m, world z) of the end-effector plane of a planar UR5e task.
     n_basis, alpha_z, beta_z, scaling, amplitude
-        DMP settings (SPEC section 1).
+        DMP settings (SPEC section 1); a task file's default scaling is
+        ``"length"`` (a unit weight is one metre of displacement).
     k1, k2 : float
-        Smoothing sharpness of the soft min and soft max (SPEC section 4).
+        Smoothing sharpness of the soft min and soft max (SPEC section 4), in
+        1/m. A task file derives them from the task's scales
+        (:mod:`pibb_tl.scales`) unless ``[smoothing]`` sets them.
     cost_mode : {"margin", "satisfy"}
         ``J = max(0, margin - rho~)`` (default) or ``J = max(0, -rho~)`` (the paper).
     margin : float
-        Margin of the ``margin`` mode, in metres.
+        Margin of the ``margin`` mode, in metres; a task file derives it from
+        the task's scales unless ``[cost] margin`` sets it.
     path_weight : float
         Cost per metre of path length added to ``J`` (task file
-        ``[cost] path_length``, default 0: the SPEC's cost exactly). A small
-        weight keeps PI^BB from wandering once the formula is satisfied.
+        ``[cost] path_length``; a task file's default is
+        :data:`DEFAULT_PATH_WEIGHT`, a dataclass built directly has 0, the
+        SPEC's cost exactly). A small weight keeps PI^BB from wandering once
+        the formula is satisfied.
     pibb : Mapping[str, Any]
         ``[pibb]`` settings of the task file (see :data:`PIBB_KEYS`).
     description, source : str
         Free text, and the file the task was loaded from.
+    explicit : frozenset of str
+        The dotted keys of method settings (``dmp.scaling``, ``smoothing.k1``,
+        ``cost.margin``...) that the task file set itself; every other one is
+        a default that a training method may choose (``--method paper`` picks
+        the paper's).
     """
 
     name: str
@@ -168,6 +190,7 @@ class Task:
     pibb: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     description: str = ""
     source: str = "<dict>"
+    explicit: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         # Validation lives in from_dict (which knows the keys to blame); this
@@ -176,6 +199,7 @@ class Task:
         object.__setattr__(self, "goal", np.asarray(self.goal, dtype=float))
         object.__setattr__(self, "regions", dict(self.regions))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "explicit", frozenset(self.explicit))
 
     # -- derived objects -------------------------------------------------
     @cached_property
@@ -197,6 +221,11 @@ class Task:
             scaling=self.scaling,
             amplitude=self.amplitude,
         )
+
+    @cached_property
+    def scales(self) -> TaskScales:
+        """The task's length scales and the defaults derived from them (:mod:`pibb_tl.scales`)."""
+        return task_scales((self.start, self.goal), self.regions, self.formula.names, self.n_steps)
 
     @property
     def n_params(self) -> int:
@@ -284,15 +313,16 @@ class Task:
                 k: r.to_dict() for k, r in self.regions.items() if k not in self.obstacles
             },
             "obstacles": {k: self.regions[k].to_dict() for k in self.obstacles},
-            "dmp": {
-                "basis": self.n_basis,
-                "alpha_z": self.alpha_z,
-                "scaling": self.scaling,
-            },
-            "smoothing": {"k1": self.k1, "k2": self.k2},
-            "cost": {"mode": self.cost_mode, "margin": self.margin, "path_length": self.path_weight},
+            "dmp": {"basis": self.n_basis, "alpha_z": self.alpha_z},
             "pibb": dict(self.pibb),
         }
+        # Method settings only where the file set them: the others stay
+        # defaults, derived again (and choosable by a method) on reading.
+        values = {"dmp.scaling": self.scaling, "smoothing.k1": self.k1, "smoothing.k2": self.k2,
+                  "cost.mode": self.cost_mode, "cost.margin": self.margin, "cost.path_length": self.path_weight}
+        for key in sorted(self.explicit):
+            section, _, field = key.partition(".")
+            data.setdefault(section, {})[field] = values[key]
         if self.description:
             data["description"] = self.description
         if self.beta_z is not None:
@@ -425,21 +455,30 @@ class _TaskReader:
         beta_z = dmp.get("beta_z")
         if beta_z is not None:
             beta_z = self.number(beta_z, "dmp.beta_z", positive=True)
-        scaling = self.choice(dmp.get("scaling", "g-y0"), "dmp.scaling", ("g-y0", "amplitude", "none"))
+        scaling = self.choice(dmp.get("scaling", DEFAULT_SCALING), "dmp.scaling", SCALINGS)
         amplitude = dmp.get("amplitude")
         if amplitude is not None:
             amplitude = tuple(self.vector(amplitude, "dmp.amplitude", dimension).tolist())
         elif scaling == "amplitude":
             raise self.fail("dmp.amplitude", 'is required when dmp.scaling = "amplitude"')
 
+        formula_text = data["formula"]
+        if not isinstance(formula_text, str):
+            raise self.fail("formula", f"must be a string, got {formula_text!r}")
+        try:
+            names = parse(formula_text, names=regions, context=f"task {name}").names
+        except FormulaSyntaxError as exc:
+            raise self.fail("formula", "\n" + str(exc)) from None
+        scales = task_scales((start, goal), regions, names, int(round(duration / dt)) + 1)
+
         smoothing = self.table(data.get("smoothing", {}), "smoothing", _SMOOTHING_KEYS)
-        k1 = self.number(smoothing.get("k1", DEFAULT_K1), "smoothing.k1", positive=True)
-        k2 = self.number(smoothing.get("k2", DEFAULT_K2), "smoothing.k2", positive=True)
+        k1 = self.number(smoothing.get("k1", scales.smoothing), "smoothing.k1", positive=True)
+        k2 = self.number(smoothing.get("k2", scales.smoothing), "smoothing.k2", positive=True)
 
         cost = self.table(data.get("cost", {}), "cost", _COST_KEYS)
         cost_mode = self.choice(cost.get("mode", DEFAULT_COST_MODE), "cost.mode", COST_MODES)
-        margin = self.number(cost.get("margin", DEFAULT_MARGIN), "cost.margin", positive=True)
-        path_weight = self.number(cost.get("path_length", 0.0), "cost.path_length")
+        margin = self.number(cost.get("margin", scales.margin), "cost.margin", positive=True)
+        path_weight = self.number(cost.get("path_length", DEFAULT_PATH_WEIGHT), "cost.path_length")
         if path_weight < 0:
             raise self.fail("cost.path_length", f"must be >= 0, got {path_weight}")
 
@@ -454,9 +493,10 @@ class _TaskReader:
             else:
                 self.number(value, f"pibb.{key}", positive=True)
 
-        formula_text = data["formula"]
-        if not isinstance(formula_text, str):
-            raise self.fail("formula", f"must be a string, got {formula_text!r}")
+        explicit = frozenset(
+            f"{section}.{key}" for section, table in (("dmp", dmp), ("smoothing", smoothing), ("cost", cost))
+            for key in table if f"{section}.{key}" in _METHOD_KEYS
+        )
         task = Task(
             name=name, dimension=dimension, start=start, goal=goal, duration=duration, dt=dt,
             formula_text=formula_text, regions=regions, obstacles=tuple(obstacles),
@@ -464,11 +504,8 @@ class _TaskReader:
             n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
             amplitude=amplitude, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
             path_weight=path_weight, pibb=pibb, description=description, source=self.source,
+            explicit=explicit,
         )
-        try:
-            task.formula  # noqa: B018 - parse now, so a bad formula fails at load time
-        except FormulaSyntaxError as exc:
-            raise self.fail("formula", "\n" + str(exc)) from None
         return task
 
 

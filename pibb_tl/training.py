@@ -4,16 +4,19 @@ Two methods are offered (``docs/training.md`` has the measurements behind the
 choice of default):
 
 ``reliable`` (the default of :func:`train` and ``pibb-tl train``)
-    Margin cost ``J = max(0, m - rho~)`` with ``m = 0.1`` and several
-    independent PI^BB restarts (default 4, seeds spawned from the run's seed).
-    With a weighted ``or`` in the formula the restarts are spread over its
-    operands (route branching, :func:`route_branches`): restart ``k`` is
-    trained on the formula with that ``or`` replaced by operand ``k mod n``, so
-    that every route is found. The restart that satisfies the original formula
-    with the highest smoothed robustness wins, so the weights decide the route.
+    The DMP in its length parameterization, exploration, smoothing and margin
+    derived from the task's scales (:mod:`pibb_tl.scales`), the margin cost
+    ``J = max(0, m - rho~) + 0.02 L_path`` and several independent PI^BB
+    restarts (default 4, seeds spawned from the run's seed), spread over the
+    formula's routes (:func:`pibb_tl.logic.routes`): restart ``k`` is trained
+    on route ``k mod n``, so that every route is tried. Among the restarts
+    that satisfy the original formula the most preferred route wins (the
+    largest weight), then the highest smoothed robustness.
 ``paper``
-    The paper's method: cost ``J = max(0, -rho~)`` (no path-length term), one
-    run, stopped as soon as the mean's cost is 0.
+    The paper's method: the paper's DMP parameterization (forcing scaled by
+    ``g - y0``), ``lambda = 0.05``, ``k1 = k2 = 75``, cost
+    ``J = max(0, -rho~)`` (no path-length term), one run, stopped as soon as
+    the mean's cost is 0.
 
 The optimizer never sees the task: it gets a function from a batch of
 parameter vectors ``(M, P)`` to costs ``(M,)``. For kinematic tasks that
@@ -32,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from pibb_tl.logic import Formula
-from pibb_tl.logic.syntax import Or
+from pibb_tl.logic import DEFAULT_K1, DEFAULT_K2
+from pibb_tl.logic.routes import Route, routes
 from pibb_tl.pibb import PIBB
 from pibb_tl.task import Task, load_task
 
@@ -46,7 +49,7 @@ __all__ = [
     "settings_for",
     "make_cost_function",
     "regions_visited",
-    "route_branches",
+    "method_task",
     "first_satisfied_update",
     "train",
     "save_result",
@@ -54,11 +57,13 @@ __all__ = [
 
 METHODS = ("reliable", "paper")
 DEFAULT_RESTARTS = 4
-DEFAULT_MAX_UPDATES = 200
+DEFAULT_MAX_UPDATES = 300
 #: Margin-mode stopping rule: a restart stops once its best mean cost has not
-#: improved by more than ``min_improvement`` in ``patience`` updates.
+#: improved by more than ``min_improvement`` (the task's plateau tolerance,
+#: :mod:`pibb_tl.scales`) in ``patience`` updates.
 DEFAULT_PATIENCE = 25
-DEFAULT_MIN_IMPROVEMENT = 1e-4
+#: The paper's exploration (SPEC section 6), in its own parameterization.
+PAPER_LAMBDA = 0.05
 
 CostFunction = Callable[[np.ndarray], np.ndarray]
 
@@ -77,8 +82,8 @@ class TrainSettings:
     """Everything that decides a training run besides the task.
 
     Resolved by :func:`settings_for` from (lowest to highest priority) the
-    method's defaults, the task file's ``[cost]`` and ``[pibb]`` tables, and
-    explicit overrides.
+    method's defaults (scaled to the task, :mod:`pibb_tl.scales`), the task
+    file's ``[cost]`` and ``[pibb]`` tables, and explicit overrides.
     """
 
     method: str = "reliable"
@@ -91,6 +96,7 @@ class TrainSettings:
     max_rollouts: int | None = None
     converge_updates: int = 1
     patience: int | None = DEFAULT_PATIENCE
+    min_improvement: float = 1e-4
     branch_routes: bool = True
     samples: int = 20
     eliteness: float = 10.0
@@ -125,12 +131,18 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
         raise ValueError(f"unknown training method {method!r}; choose one of {', '.join(METHODS)}")
     fields = {f.name for f in dataclasses.fields(TrainSettings)}
     values: dict[str, Any] = {"method": method}
+    task = method_task(task, method)
     if method == "reliable":
+        # Exploration in metres of displacement only makes sense for the
+        # length parameterization; another one chosen in the file gets the paper's.
+        lam = task.scales.exploration_variance if task.scaling == "length" else PAPER_LAMBDA
         values.update(cost_mode=task.cost_mode, margin=task.margin, path_length=task.path_weight,
-                      restarts=DEFAULT_RESTARTS)
+                      restarts=DEFAULT_RESTARTS, lambda_init=lam, lambda_min=lam,
+                      min_improvement=task.scales.plateau_tolerance)
     else:
         # The paper's cost exactly: no path-length term.
-        values.update(cost_mode="satisfy", path_length=0.0, restarts=1, patience=None, branch_routes=False)
+        values.update(cost_mode="satisfy", path_length=0.0, restarts=1, patience=None, branch_routes=False,
+                      lambda_init=PAPER_LAMBDA, lambda_min=PAPER_LAMBDA)
     for key, value in task.pibb.items():
         if key in fields and not (method == "paper" and key == "restarts"):
             values[key] = value
@@ -143,6 +155,24 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
         # Cost 0 is reachable and final in satisfy mode: stop there, not on a plateau.
         values["patience"] = None
     return TrainSettings(**values)
+
+
+def method_task(task: Task, method: str) -> Task:
+    """``task`` with the method's own DMP parameterization and smoothing.
+
+    The paper's method uses the paper's forcing scale ``g - y0`` and
+    ``k1 = k2 = 75`` (SPEC sections 1 and 4) wherever the task file did not
+    set them itself; the reliable method keeps the task's defaults (length
+    parameterization, smoothing from the task's scales).
+    """
+    if method != "paper":
+        return task
+    paper = {"dmp.scaling": "g-y0", "smoothing.k1": DEFAULT_K1, "smoothing.k2": DEFAULT_K2}
+    changes = {k: v for k, v in paper.items() if k not in task.explicit}
+    current = {"dmp.scaling": task.scaling, "smoothing.k1": task.k1, "smoothing.k2": task.k2}
+    if all(current[k] == v for k, v in changes.items()):
+        return task
+    return task.replace(**changes)
 
 
 def regions_visited(task: Task, trajectory: np.ndarray) -> list[str]:
@@ -257,6 +287,8 @@ class RestartSummary:
     curve: list[float]
     trajectory: np.ndarray
     branch: str = ""
+    preference: tuple[float, ...] = ()
+    stop_reason: str = ""
 
 
 @dataclasses.dataclass
@@ -302,7 +334,7 @@ class TrainResult:
                     "smooth_robustness": r.smooth_robustness, "cost": r.cost, "updates": r.updates,
                     "rollouts": r.rollouts, "wall_time_s": r.wall_time_s,
                     "first_satisfied_update": r.first_satisfied_update,
-                    "branch": r.branch,
+                    "branch": r.branch, "preference": list(r.preference), "stop_reason": r.stop_reason,
                 }
                 for r in self.restarts
             ],
@@ -404,7 +436,7 @@ def train(
     -------
     TrainResult
     """
-    task = load_task(task)
+    task = method_task(load_task(task), method)
     settings = settings_for(task, method, seed=seed, **overrides)
     cost = {"cost.mode": settings.cost_mode, "cost.margin": settings.margin,
             "cost.path_length": settings.path_length}
@@ -413,8 +445,8 @@ def train(
     checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
     if checkpoint_dir is not None:
         _claim_checkpoints(checkpoint_dir, task, settings)
-    branches = route_branches(task.formula) if settings.branch_routes else [task.formula]
-    steered = [task if b == task.formula else task.replace(formula=str(b)) for b in branches]
+    branches = routes(task.formula) if settings.branch_routes else [Route(task.formula, ())]
+    steered = [task if b.formula == task.formula else task.replace(formula=str(b.formula)) for b in branches]
     restarts = max(settings.restarts, len(steered))
     cost_fns: dict[int, Any] = {}
     summaries: list[RestartSummary] = []
@@ -426,15 +458,14 @@ def train(
                 cost_fns[b] = make_cost_function(steered[b], backend=backend, workers=workers, seed=seed)
             summary = _run_restart(task, steered[b], settings, cost_fns[b], restart_seed, k, restarts,
                                    checkpoint_dir, progress, backend)
-            summary.branch = "" if len(steered) == 1 else str(branches[b])
+            summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
+            summary.preference = branches[b].preference
             summaries.append(summary)
     finally:
         for fn in cost_fns.values():
             fn.close()
     wall = time.perf_counter() - start
-    # Satisfying restarts first, then the highest smoothed robustness: the
-    # margin cost saturates at 0, the robustness keeps ranking.
-    best = max(range(len(summaries)), key=lambda i: (summaries[i].satisfied, summaries[i].smooth_robustness))
+    best = select_restart(summaries)
     chosen = summaries[best]
     # Each restart was already measured with the task's own formula; the
     # chosen one is not run again.
@@ -448,41 +479,21 @@ def train(
     )
 
 
-def route_branches(formula: Formula) -> list[Formula]:
-    """The formula once for each operand of its first weighted ``or``, with that ``or`` replaced by it.
+def select_restart(summaries: list[RestartSummary]) -> int:
+    """Index of the restart a training run returns.
 
-    A weighted disjunction states a preference between alternatives (routes).
-    PI^BB alone commits to whichever alternative its first updates happen to
-    find; training some restarts on each alternative makes sure every route
-    is found, so that the weighted robustness of the original formula, which
-    ranks the restarts, decides. Returns ``[formula]`` when it has no weighted
-    ``or``. Only the first one in pre-order is branched (the number of
-    branches would multiply otherwise).
+    Satisfying restarts first; among them the most preferred route (the
+    largest weight of the first route-deciding ``|``, then the nested ones:
+    :func:`pibb_tl.logic.routes`), so the preferred route wins whenever some
+    restart satisfied it; then the highest smoothed robustness (the margin
+    cost saturates, the robustness keeps ranking). Without a satisfying
+    restart: the highest smoothed robustness.
     """
-    target = next((node for node in _preorder(formula) if isinstance(node, Or) and node.weights), None)
-    if target is None:
-        return [formula]
-    return [_substitute(formula, target, operand) for operand in target.args]
+    def key(i: int):
+        s = summaries[i]
+        return (s.satisfied, s.preference if s.satisfied else (), s.smooth_robustness)
 
-
-def _preorder(formula: Formula):
-    yield formula
-    for child in formula.children:
-        yield from _preorder(child)
-
-
-def _substitute(formula: Formula, target: Formula, replacement: Formula) -> Formula:
-    """``formula`` with the node ``target`` (by identity) replaced."""
-    if formula is target:
-        return replacement
-    changes = {}
-    for field in dataclasses.fields(formula):
-        value = getattr(formula, field.name)
-        if isinstance(value, Formula):
-            changes[field.name] = _substitute(value, target, replacement)
-        elif isinstance(value, tuple) and value and all(isinstance(v, Formula) for v in value):
-            changes[field.name] = tuple(_substitute(v, target, replacement) for v in value)
-    return dataclasses.replace(formula, **changes) if changes else formula
+    return max(range(len(summaries)), key=key)
 
 
 def plateau_rule(patience: int | None, min_improvement: float) -> Callable[[PIBB], bool] | None:
@@ -530,7 +541,7 @@ def _run_restart(
         converge_updates=settings.converge_updates,
         checkpoint=checkpoint,
         progress=progress,
-        callback=plateau_rule(settings.patience, DEFAULT_MIN_IMPROVEMENT),
+        callback=plateau_rule(settings.patience, settings.min_improvement),
         description=f"{task.name} restart {index + 1}/{restarts}",
     )
     curve = [float(c) for c in result.history.mean_cost]
@@ -541,7 +552,7 @@ def _run_restart(
         robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
         satisfied=bool(final["satisfied"]), updates=int(result.updates), rollouts=int(result.rollouts),
         wall_time_s=float(result.wall_time_s), first_satisfied_update=first, curve=curve,
-        trajectory=np.asarray(final["trajectory"]),
+        trajectory=np.asarray(final["trajectory"]), stop_reason=result.stop_reason,
     )
 
 
