@@ -26,7 +26,7 @@ import numpy as np
 
 import pibb_tl
 from pibb_tl.pibb import PIBB
-from pibb_tl.training import first_satisfied_update, make_cost_function
+from pibb_tl.training import first_satisfied_update, make_cost_function, paper_task
 
 PAPER_CASE1_SECONDS = 6.94
 
@@ -38,7 +38,7 @@ def time_to_first_satisfaction(seed: int, max_updates: int = 1000) -> tuple[floa
     first satisfied the formula exactly is found afterwards from the history,
     so the measurement adds no robustness evaluations to the timed loop.
     """
-    task = pibb_tl.load_task("case1").replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
+    task = paper_task("case1")
     cost_fn = make_cost_function(task, backend="kinematic")
     stamps: list[float] = []
     pibb = PIBB(task.n_params, seed=seed, lambda_init=0.05, lambda_min=0.05, samples=20, eliteness=10)
@@ -90,7 +90,7 @@ def main() -> None:
               f"| {statistics.median(r.updates for r in results):.0f} "
               f"| {statistics.median(r.wall_time_s for r in results):.3f} |")
 
-    task = pibb_tl.load_task("case1").replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
+    task = paper_task("case1")
     rng = np.random.default_rng(0)
     thetas = rng.normal(scale=50.0, size=(20, task.n_params))
     Y = task.dmp.positions(thetas)

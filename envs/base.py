@@ -15,10 +15,11 @@ task's formula on the executed trajectory and terminates::
 =====================  =======================================================
 ``robustness``         exact robustness of the executed trajectory (m)
 ``smooth_robustness``  smoothed robustness ``rho~`` (task's ``k1``, ``k2``) (m)
-``cost``               ``cost_robustness + cost_path`` (``reward = -cost``)
+``cost``               ``cost_robustness + cost_path + cost_goal`` (``reward = -cost``)
 ``cost_robustness``    ``max(0, -rho~)`` ("satisfy") or ``max(0, m - rho~)``
                        ("margin m"), the task's cost mode
-``cost_path``          ``task.path_weight`` x path length (0 by default)
+``cost_path``          ``task.path_weight`` x path length
+``cost_goal``          ``task.goal_weight`` x distance of the last point to the goal
 ``satisfied``          ``robustness > 0``
 ``trajectory``         ``(T, D)`` executed trajectory in task coordinates (m)
 ``planned_trajectory`` ``(T, D)`` the DMP's output (m)
@@ -196,25 +197,58 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
         planned = np.asarray(self.task.dmp.positions(theta), dtype=np.float64)
         self._frames = []
         executed, extra = self._execute(planned)
+        info = self._score(planned, executed, extra)
+        self._last_info = info
+        return self._get_obs(), -info["cost"], True, False, info
+
+    def step_batch(self, actions: np.ndarray) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """Run one episode per row of ``actions`` (M, n_params): ``(rewards (M,), infos)``.
+
+        Each episode is exactly the one :meth:`step` runs for that row (after a
+        :meth:`reset`); a subclass may simulate them together
+        (:meth:`_execute_batch`). Used by PI^BB for the samples of an update.
+        Renders nothing; the state afterwards is that of the last episode.
+        """
+        arr = np.asarray(actions, dtype=np.float64)
+        if arr.ndim != 2:
+            raise ValueError(f"actions must have shape (M, {self.n_params}), got {arr.shape}")
+        # Row by row, as step() does: a batched matrix product rounds differently.
+        planned = [np.asarray(self.task.dmp.positions(self.check_action(a)), dtype=np.float64) for a in arr]
+        infos = [self._score(p, e, x) for p, (e, x) in zip(planned, self._execute_batch(planned))]
+        if infos:
+            self._last_info = infos[-1]
+        return np.array([-i["cost"] for i in infos], dtype=float), infos
+
+    def _execute_batch(self, planned: list[np.ndarray]) -> list[tuple[np.ndarray, dict[str, Any]]]:
+        """Run planned trajectories (each ``(T, D)``) from the reset state; default one by one."""
+        out = []
+        for p in planned:
+            self._reset_state()
+            out.append(self._execute(p))
+        return out
+
+    def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
+        """The ``info`` of an episode (robustness, costs...) from its trajectories."""
         task = self.task
         rho = float(task.robustness(executed))
         rho_s = float(task.robustness(executed, smooth=True))
         cost_robustness = float(task.cost_from_smooth_robustness(rho_s))
         cost_path = float(task.path_cost(executed))
-        cost = cost_robustness + cost_path
+        cost_goal = float(task.goal_cost(executed))
+        cost = cost_robustness + cost_path + cost_goal
         info: dict[str, Any] = {
             "robustness": rho,
             "smooth_robustness": rho_s,
             "cost": cost,
             "cost_robustness": cost_robustness,
             "cost_path": cost_path,
+            "cost_goal": cost_goal,
             "satisfied": bool(rho > 0.0),
             "trajectory": executed,
             "planned_trajectory": planned,
         }
         info.update(extra)
-        self._last_info = info
-        return self._get_obs(), -cost, True, False, info
+        return info
 
     def render(self) -> np.ndarray | list[np.ndarray] | None:  # type: ignore[override]
         """See the module docstring; None when ``render_mode`` is None."""

@@ -57,10 +57,11 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import math
+import os
 
 import mujoco
 import numpy as np
-from mujoco import _rollout
+from mujoco import rollout as mj_rollout
 
 __all__ = ["ARM_JOINTS", "ARM_ACTUATORS", "CartesianTracker", "TrackingResult"]
 
@@ -261,12 +262,13 @@ class CartesianTracker:
         self._res = np.zeros(model.nv)
         self._q_warm: np.ndarray | None = None
         # private FK data (inverse dynamics, evaluating recorded states) and
-        # the rollout runner (no thread pool: runs on the calling thread)
+        # the rollout runners (one per thread count, created on first use)
         self._fk = mujoco.MjData(model)
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
         self._nstate = mujoco.mj_stateSize(model, self._state_spec)
         self._qpos_offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME.value)
-        self._rollout = _rollout.Rollout(nthread=0)
+        self._runners: dict[int, mj_rollout.Rollout] = {}
+        self._thread_data: list[mujoco.MjData] = []
         self._init_contact_filter()
         self.reset()
 
@@ -612,23 +614,10 @@ class CartesianTracker:
             ref += (0.5 * (F[:-1] + F[1:]))[:, None, :]
         return ref.reshape((T - 1) * n, self.n)
 
-    def track(
-        self,
-        points: np.ndarray,
-        callback: Callable[[int, mujoco.MjData], None] | None = None,
-    ) -> TrackingResult:
-        """Run the arm along ``points`` (T, 3) (m, world frame), one per control step.
+    def _prepare(self, points: np.ndarray) -> tuple:
+        """Plan one path: ``(P, Q, plan figures, state0 (nstate,), controls (N, nu))``.
 
-        The physics ``data`` is reset (arm at rest at the IK of ``points[0]``,
-        other state from ``model.qpos0``), then advanced ``T - 1`` control
-        steps: the servo targets of every physics step (:meth:`controls`) are
-        computed up front and the physics runs in one :mod:`mujoco.rollout`
-        call; afterwards ``data`` holds the final state.  The achieved site
-        positions and the arm-obstacle contacts are evaluated at the recorded
-        state of every control step.  ``callback(t, data)``, if given, is
-        called for every control step ``t = 0..T-1`` with ``data`` set to the
-        state of that step (for rendering), after the physics has run.
-        Raises ValueError only for a malformed ``points`` array.
+        Leaves :attr:`data` at the episode's initial state.
         """
         P = np.asarray(points, dtype=float)
         if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1:
@@ -636,35 +625,51 @@ class CartesianTracker:
         if not np.all(np.isfinite(P)):
             raise ValueError("points contain NaN or inf")
         m, d = self.model, self.data
-        T = P.shape[0]
         Q, ik_errs, hits, failures, ik_max = self.plan(P)
         U = self.controls(Q)
-        N = U.shape[0]
-
         # initial state: at rest at the first IK solution, the servos holding it
         mujoco.mj_resetData(m, d)
         d.qpos[self.qadr] = Q[0]
         mujoco.mj_forward(m, d)
         act = self.actuator_ids
         d.ctrl[act] = Q[0] + (d.qfrc_bias[self.vadr] / self.kp if self.feedforward else 0.0)
+        state0 = np.empty(self._nstate)
+        mujoco.mj_getState(m, d, state0, self._state_spec)
+        C = np.empty((U.shape[0], m.nu))
+        C[:] = d.ctrl
+        C[:, act] = U
+        return P, Q, (hits, failures, ik_max), state0, C
 
-        spec = self._state_spec
-        states = np.empty((1, max(N, 1), self._nstate))
-        states[0, 0] = 0.0
-        state0 = np.empty((1, self._nstate))
-        mujoco.mj_getState(m, d, state0[0], spec)
-        if N:
-            C = np.empty((1, N, m.nu))
-            C[0] = d.ctrl
-            C[0][:, act] = U
-            sensors = np.empty((1, N, m.nsensordata))
-            self._rollout.rollout([m], [d], N, mujoco.mjtState.mjSTATE_CTRL.value, state0, None, C,
-                                  states, sensors, None)
-            mujoco.mj_forward(m, d)
+    def _simulate(self, states0: np.ndarray, controls: np.ndarray, nthread: int) -> np.ndarray:
+        """Physics of a batch: ``states0`` (B, nstate), ``controls`` (B, N, nu) -> states (B, N, nstate).
 
-        # the state of every control step: the initial one, then every n-th
+        One :func:`mujoco.rollout` call; each episode is simulated exactly as
+        it would be alone (same model, same initial state, same controls), so
+        a batch is bit-identical to its episodes run one by one.
+        """
+        m = self.model
+        B, N = controls.shape[:2]
+        states = np.empty((B, N, self._nstate))
+        if N == 0:
+            return states
+        nthread = max(1, min(int(nthread), B))
+        runner = self._runners.get(nthread)
+        if runner is None:
+            runner = self._runners[nthread] = mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+        while len(self._thread_data) < nthread:
+            self._thread_data.append(mujoco.MjData(m))
+        runner.rollout([m] * B, self._thread_data[:nthread], states0,
+                       controls, control_spec=mujoco.mjtState.mjSTATE_CTRL.value, skip_checks=True,
+                       nstep=N, state=states, sensordata=np.empty((B, N, m.nsensordata)))
+        return states
+
+    def _finish(self, P: np.ndarray, Q: np.ndarray, figures: tuple, state0: np.ndarray,
+                states: np.ndarray) -> tuple[TrackingResult, np.ndarray]:
+        """Evaluate the recorded states of one episode: (result, states of the control steps (T, nstate))."""
+        m = self.model
+        T = P.shape[0]
         n = self.n_substeps
-        S = np.concatenate([state0, states[0, n - 1 :: n]]) if N else state0
+        S = np.concatenate([state0[None], states[n - 1 :: n]]) if states.shape[0] else state0[None]
         qoff, nq = self._qpos_offset, m.nq
         fk = self._fk
         fk.qvel[:] = 0.0
@@ -690,19 +695,9 @@ class CartesianTracker:
                 if fk.ncon:
                     contacts += self._count_contacts(fk)
         qs = S[:, qoff : qoff + nq][:, self.qadr]
-
-        if callback is not None:
-            final = np.empty(self._nstate)
-            mujoco.mj_getState(m, d, final, spec)
-            for t in range(T):
-                mujoco.mj_setState(m, d, S[t], spec)
-                mujoco.mj_forward(m, d)
-                callback(t, d)
-            mujoco.mj_setState(m, d, final, spec)
-            mujoco.mj_forward(m, d)
-
+        hits, failures, ik_max = figures
         errors = np.linalg.norm(ee - P, axis=1)
-        return TrackingResult(
+        result = TrackingResult(
             ee_positions=ee,
             planned=P.copy(),
             joint_targets=Q,
@@ -716,3 +711,68 @@ class CartesianTracker:
             contacts=contacts,
             unreachable=failures > 0,
         )
+        return result, S
+
+    def track(
+        self,
+        points: np.ndarray,
+        callback: Callable[[int, mujoco.MjData], None] | None = None,
+    ) -> TrackingResult:
+        """Run the arm along ``points`` (T, 3) (m, world frame), one per control step.
+
+        The physics ``data`` is reset (arm at rest at the IK of ``points[0]``,
+        other state from ``model.qpos0``), then advanced ``T - 1`` control
+        steps: the servo targets of every physics step (:meth:`controls`) are
+        computed up front and the physics runs in one :mod:`mujoco.rollout`
+        call; afterwards ``data`` holds the final state.  The achieved site
+        positions and the arm-obstacle contacts are evaluated at the recorded
+        state of every control step.  ``callback(t, data)``, if given, is
+        called for every control step ``t = 0..T-1`` with ``data`` set to the
+        state of that step (for rendering), after the physics has run.
+        Raises ValueError only for a malformed ``points`` array.
+        """
+        P, Q, figures, state0, C = self._prepare(points)
+        states = self._simulate(state0[None], C[None], 1)[0]
+        result, S = self._finish(P, Q, figures, state0, states)
+        m, d, spec = self.model, self.data, self._state_spec
+        mujoco.mj_setState(m, d, S[-1] if not states.shape[0] else states[-1], spec)
+        if C.shape[0]:
+            d.ctrl[:] = C[-1]
+        mujoco.mj_forward(m, d)
+        if callback is not None:
+            final = np.empty(self._nstate)
+            mujoco.mj_getState(m, d, final, spec)
+            for t in range(P.shape[0]):
+                mujoco.mj_setState(m, d, S[t], spec)
+                mujoco.mj_forward(m, d)
+                callback(t, d)
+            mujoco.mj_setState(m, d, final, spec)
+            mujoco.mj_forward(m, d)
+        return result
+
+    def track_batch(self, paths: Sequence[np.ndarray], nthread: int | None = None) -> list[TrackingResult]:
+        """:meth:`track` for several paths, the physics of all in one multi-threaded rollout.
+
+        The paths are planned in order (as consecutive :meth:`track` calls
+        would), then simulated together on ``nthread`` threads (default: the
+        machine's CPUs). Each result is bit-identical to the one
+        :meth:`track` gives for the same path; afterwards :attr:`data` holds
+        the final state of the last path.
+        """
+        if not paths:
+            return []
+        prepared = [self._prepare(p) for p in paths]
+        N = {c.shape[0] for *_, c in prepared}
+        threads = (os.cpu_count() or 1) if nthread is None else nthread
+        if len(N) == 1:
+            states = self._simulate(np.stack([p[3] for p in prepared]), np.stack([p[4] for p in prepared]), threads)
+        else:  # paths of different lengths: simulate one by one
+            states = [self._simulate(p[3][None], p[4][None], 1)[0] for p in prepared]
+        out = [self._finish(P, Q, fig, s0, st)[0] for (P, Q, fig, s0, _), st in zip(prepared, states)]
+        last = states[-1]
+        m, d = self.model, self.data
+        mujoco.mj_setState(m, d, last[-1] if last.shape[0] else prepared[-1][3], self._state_spec)
+        if prepared[-1][4].shape[0]:
+            d.ctrl[:] = prepared[-1][4][-1]
+        mujoco.mj_forward(m, d)
+        return out

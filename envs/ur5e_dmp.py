@@ -19,6 +19,7 @@ end-effector path.
 ``ee_positions``           ``(T, 3)`` achieved ``attachment_site`` positions (m)
 ``planned_ee_positions``   ``(T, 3)`` the tracked targets (m)
 ``joint_positions``        ``(T, 6)`` achieved arm joint angles (rad)
+``tracking_errors``        ``(T,)`` ``|achieved - planned|`` per control step (m)
 ``tracking_error_max``     max ``|achieved - planned|`` over the episode (m)
 ``tracking_error_mean``    mean of the same (m)
 ``joint_limit_hits``       control steps whose IK solution sat on a joint limit
@@ -155,12 +156,24 @@ class UR5eDMPEnv(DMPEnvBase):
 
         res = self.tracker.track(targets, callback=callback)
         self._trail = [res.ee_positions]
+        return self._tracking_info(res)
+
+    def _execute_batch(self, planned: list[np.ndarray]) -> list[tuple[np.ndarray, dict[str, Any]]]:
+        """All episodes' physics in one multi-threaded rollout (bit-identical to one by one)."""
+        self._reset_state()
+        results = self.tracker.track_batch([self._lift(p) for p in planned])
+        if results:
+            self._trail = [results[-1].ee_positions]
+        return [self._tracking_info(r) for r in results]
+
+    def _tracking_info(self, res) -> tuple[np.ndarray, dict[str, Any]]:
         D = self.task.dimension
         achieved = res.ee_positions[:, :D].copy()
         info = {
             "ee_positions": res.ee_positions,
             "planned_ee_positions": res.planned,
             "joint_positions": res.joint_positions,
+            "tracking_errors": res.tracking_errors,
             "tracking_error_max": res.tracking_error_max,
             "tracking_error_mean": res.tracking_error_mean,
             "joint_limit_hits": res.joint_limit_hits,

@@ -29,6 +29,7 @@ Temporal-logic guided motion primitives (PI^BB-TL).
   pibb-tl tasks                                   list the built-in tasks
   pibb-tl train TASK [--seed N] [--out DIR] [--video]
   pibb-tl eval TASK --theta DIR/theta.npy
+  pibb-tl explain TASK --theta DIR/theta.npy      why it holds or fails, and where
   pibb-tl render TASK --theta DIR/theta.npy --out video.mp4
   pibb-tl reproduce [--seeds 20] [--out docs/reproduction]
 
@@ -75,6 +76,14 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("task", metavar="TASK")
     ev.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
 
+    ex = sub.add_parser("explain", help="say why a saved result fails (or only just holds), and where",
+                        description="Run THETA once on TASK, print the binding part of the formula and "
+                        "where it binds (and tracking problems of the UR5e), and draw it on a trajectory plot.")
+    ex.add_argument("task", metavar="TASK")
+    ex.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
+    ex.add_argument("--out", type=Path, default=None,
+                    help="plot to write (default: explain.png beside the theta file)")
+
     render = sub.add_parser("render", help="render a video of a saved result")
     render.add_argument("task", metavar="TASK")
     render.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
@@ -96,6 +105,24 @@ def _load_task(name: str):
     from pibb_tl.task import load_task
 
     return load_task(name)
+
+
+def _task_for_theta(task, theta_path: Path):
+    """``task`` in the parameterization its saved ``theta`` was trained in.
+
+    ``train`` writes ``result.json`` beside ``theta.npy``; a theta of the
+    paper's method is in the paper's parameterization (``g - y0``).
+    """
+    from pibb_tl.training import method_task
+
+    result = theta_path.parent / "result.json"
+    method = "reliable"
+    if result.is_file():
+        try:
+            method = json.loads(result.read_text()).get("method", "reliable")
+        except (ValueError, OSError, AttributeError):
+            method = "reliable"
+    return method_task(task, method if method in ("reliable", "paper") else "reliable")
 
 
 def _load_theta(path: Path, n_params: int) -> np.ndarray:
@@ -142,6 +169,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         f"(smoothed {result.smooth_robustness:+.4f}), route {'-'.join(result.route) or '-'}, "
         f"{result.updates} updates, {result.rollouts} rollouts, {result.wall_time_s:.2f} s"
     )
+    if not result.satisfied:
+        for finding in result.findings:
+            print(f"  why: {finding.message}")
     for kind, path in paths.items():
         print(f"  {kind:15s} {path}")
     return EXIT_SATISFIED if result.satisfied else EXIT_NOT_SATISFIED
@@ -150,7 +180,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from pibb_tl.training import evaluate, regions_visited
 
-    task = _load_task(args.task)
+    task = _task_for_theta(_load_task(args.task), args.theta)
     theta = _load_theta(args.theta, task.n_params)
     info = evaluate(task, theta)
     report = {
@@ -171,13 +201,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from pibb_tl.recording import record_video
 
-    task = _load_task(args.task)
+    task = _task_for_theta(_load_task(args.task), args.theta)
     theta = _load_theta(args.theta, task.n_params)
     # Only the MuJoCo scene has quality presets; the point environment draws with numpy.
     env_kwargs = {"render_preset": args.preset} if task.robot == "ur5e" else {}
     path = record_video(task, theta, args.out, **env_kwargs)
     print(path)
     return EXIT_SATISFIED
+
+
+def _cmd_explain(args: argparse.Namespace) -> int:
+    from pibb_tl import plots
+    from pibb_tl.diagnosis import diagnose
+    from pibb_tl.training import evaluate
+
+    task = _task_for_theta(_load_task(args.task), args.theta)
+    theta = _load_theta(args.theta, task.n_params)
+    info = evaluate(task, theta)
+    findings = diagnose(task, info["trajectory"], info)
+    verdict = "satisfied" if info["satisfied"] else "NOT satisfied"
+    print(f"{task.name}: {verdict}, robustness {float(info['robustness']):+.4f}")
+    for finding in findings:
+        print(f"  {finding.message}")
+    out = args.out if args.out is not None else args.theta.parent / "explain.png"
+    plots.plot_trajectories(task, info["trajectory"], out, findings=findings,
+                            title=f"{task.name}: {verdict} ({float(info['robustness']):+.4f})")
+    print(f"  plot            {out}")
+    return EXIT_SATISFIED if info["satisfied"] else EXIT_NOT_SATISFIED
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -190,7 +240,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_SATISFIED
 
 
-_COMMANDS = {"tasks": _cmd_tasks, "train": _cmd_train, "eval": _cmd_eval, "render": _cmd_render,
+_COMMANDS = {"tasks": _cmd_tasks, "train": _cmd_train, "eval": _cmd_eval, "explain": _cmd_explain,
+             "render": _cmd_render,
              "reproduce": _cmd_reproduce}
 
 

@@ -43,18 +43,27 @@ def _save(fig, path: str | Path) -> Path:
     return path
 
 
-def draw_region(ax, region: Region, *, colour: str, label: str | None, filled: bool = True) -> None:
-    """Draw a region's x-y footprint (circle or rectangle) on ``ax``."""
+def draw_region(
+    ax, region: Region, *, colour: str, label: str | None, filled: bool = True, axes: tuple[int, int] = (0, 1)
+) -> None:
+    """Draw a region's projection on the plane of ``axes`` (default x-y) on ``ax``.
+
+    Spheres project to circles, so does a cylinder seen along its z axis;
+    everything else to its bounding rectangle (exact for boxes and for a
+    cylinder seen from the side).
+    """
     from matplotlib.patches import Circle, Rectangle
 
     spec = region.to_dict()
-    cx, cy = spec["center"][0], spec["center"][1]
+    a, b = axes
+    cx, cy = spec["center"][a], spec["center"][b]
     style = dict(facecolor=colour if filled else "none", edgecolor=colour, alpha=0.35 if filled else 1.0)
-    if spec["shape"] == "box":
-        hx, hy = spec["half_size"][0], spec["half_size"][1]
-        ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, **style))
-    else:  # sphere and cylinder both project to a circle
+    round_ = spec["shape"] == "sphere" or (spec["shape"] == "cylinder" and axes == (0, 1))
+    if round_:
         ax.add_patch(Circle((cx, cy), spec["radius"], **style))
+    else:
+        hx, hy = region.half_extent[a], region.half_extent[b]
+        ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, **style))
     if label:
         ax.annotate(label, (cx, cy), ha="center", va="center", fontsize=11, weight="bold")
 
@@ -66,40 +75,55 @@ def plot_trajectories(
     *,
     title: str | None = None,
     highlight: int | None = None,
+    findings: Sequence = (),
 ) -> Path:
-    """Plot trajectories (x-y) over the task's regions, obstacles and S/G.
+    """Plot trajectories over the task's regions, obstacles and S/G.
+
+    A 2-D task is drawn from the top (x-y); a 3-D task in three views: top
+    (x-y), front (x-z) and side (y-z).
 
     Parameters
     ----------
     task : Task
     trajectories : array (T, D), (M, T, D) or a sequence of (T, D) arrays
-        In the task's coordinates (metres); only x and y are drawn.
+        In the task's coordinates (metres).
     path : path of the PNG to write.
     title : str, optional
     highlight : int, optional
         Index of a trajectory to draw thicker (e.g. the best run).
+    findings : sequence of :class:`pibb_tl.diagnosis.Finding`, optional
+        Marked where they bind (a red cross and the part of the formula).
     """
     plt = _pyplot()
     trajs = [np.asarray(trajectories)] if np.ndim(trajectories) == 2 else list(trajectories)
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    if task.human_workspace is not None:
-        draw_region(ax, task.human_workspace, colour=_HUMAN_COLOUR, label=None)
-    colours = iter(_REGION_COLOURS * 4)
-    for name, region in task.regions.items():
-        is_obstacle = name in task.obstacles
-        draw_region(ax, region, colour=_OBSTACLE_COLOUR if is_obstacle else next(colours), label=name)
-    for i, Y in enumerate(trajs):
-        emphasis = highlight is None and len(trajs) == 1 or i == highlight
-        ax.plot(Y[:, 0], Y[:, 1], color="k", lw=2.0 if emphasis else 0.8, alpha=1.0 if emphasis else 0.45)
-    ax.plot(*task.start[:2], "ks", ms=8)
-    ax.annotate("S", task.start[:2], textcoords="offset points", xytext=(-12, -12))
-    ax.plot(*task.goal[:2], "k*", ms=12)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title or f"{task.name}: {task.formula_text}", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.autoscale_view()
+    views = [(0, 1)] if task.dimension == 2 else [(0, 1), (0, 2), (1, 2)]
+    fig, axs = plt.subplots(1, len(views), figsize=(5.5 * len(views), 5.5), squeeze=False)
+    for ax, (a, b) in zip(axs[0], views):
+        if task.human_workspace is not None:
+            draw_region(ax, task.human_workspace, colour=_HUMAN_COLOUR, label=None, axes=(a, b))
+        colours = iter(_REGION_COLOURS * 4)
+        for name, region in task.regions.items():
+            is_obstacle = name in task.obstacles
+            draw_region(ax, region, colour=_OBSTACLE_COLOUR if is_obstacle else next(colours), label=name,
+                        axes=(a, b))
+        for i, Y in enumerate(trajs):
+            emphasis = highlight is None and len(trajs) == 1 or i == highlight
+            ax.plot(Y[:, a], Y[:, b], color="k", lw=2.0 if emphasis else 0.8, alpha=1.0 if emphasis else 0.45)
+        ax.plot(task.start[a], task.start[b], "ks", ms=8)
+        ax.annotate("S", (task.start[a], task.start[b]), textcoords="offset points", xytext=(-12, -12))
+        ax.plot(task.goal[a], task.goal[b], "k*", ms=12)
+        for finding in findings:
+            if finding.point is None:
+                continue
+            ax.plot(finding.point[a], finding.point[b], "x", color="#e74c3c", ms=12, mew=3)
+            ax.annotate(finding.part, (finding.point[a], finding.point[b]), textcoords="offset points",
+                        xytext=(8, 8), fontsize=8, color="#922b21")
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{'xyz'[a]} [m]")
+        ax.set_ylabel(f"{'xyz'[b]} [m]")
+        ax.grid(alpha=0.3)
+        ax.autoscale_view()
+    fig.suptitle(title or f"{task.name}: {task.formula_text}", fontsize=9)
     return _save(fig, path)
 
 

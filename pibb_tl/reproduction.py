@@ -29,7 +29,7 @@ from pibb_tl import plots
 from pibb_tl.baselines import conventional_cost, optimize_cmaes
 from pibb_tl.pibb import PIBB
 from pibb_tl.task import Task, load_task
-from pibb_tl.training import first_satisfied_update, make_cost_function, regions_visited, train
+from pibb_tl.training import first_satisfied_update, make_cost_function, paper_task, regions_visited, train
 
 __all__ = ["Run", "run_experiments", "write_report", "reproduce"]
 
@@ -89,7 +89,7 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
     """Run every experiment of the reproduction for ``seeds``."""
     from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
 
-    case1 = load_task("case1").replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
+    case1 = paper_task("case1")
     jobs: list[tuple[str, str, Callable[[int], Run]]] = []
     for optimizer in ("PI^BB", "CMA-ES"):
         jobs.append(("case1 wTLTL (paper)", optimizer,
@@ -97,10 +97,10 @@ def run_experiments(seeds: Sequence[int], *, max_updates: int = 1000, progress: 
         jobs.append(("case1 conventional", optimizer,
                      lambda s, o=optimizer: _direct_run("case1 conventional", o, case1, _conventional_cost_fn(case1), s, max_updates)))
     for variant in ("case2-prefer-a", "case2-prefer-b"):
-        paper_task = load_task(variant).replace(**{"cost.mode": "satisfy", "cost.path_length": 0.0})
+        posed = paper_task(variant)
         for optimizer in ("PI^BB", "CMA-ES"):
             name = f"{variant} (paper)"
-            jobs.append((name, optimizer, lambda s, o=optimizer, t=paper_task, n=name:
+            jobs.append((name, optimizer, lambda s, o=optimizer, t=posed, n=name:
                          _direct_run(n, o, t, make_cost_function(t, backend="kinematic"), s, max_updates)))
         jobs.append((f"{variant} (reliable)", "PI^BB", lambda s, v=variant: _reliable_run(v, s, max_updates)))
 

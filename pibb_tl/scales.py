@@ -26,7 +26,7 @@ smoothing ``k1 = k2``              ``1.6 ln(T) / r``: the log-sum-exp soft-min
                                    r / 1.6`` below the exact min
 margin ``m``                       ``r``: keep improving until the path is a
                                    whole feature size clear
-plateau tolerance                  ``1e-3 r``: an update that improves the
+plateau tolerance                  ``1e-2 r``: an update that improves the
                                    mean's cost by less does not count
 =================================  =============================================
 
@@ -57,7 +57,7 @@ EXPLORATION_FRACTION = 0.05
 #: ``k = SMOOTHING_GAIN * ln(T) / r``.
 SMOOTHING_GAIN = 1.6
 #: Plateau tolerance as a fraction of the margin.
-PLATEAU_FRACTION = 1e-3
+PLATEAU_FRACTION = 1e-2
 
 
 class TaskScales(NamedTuple):
@@ -99,7 +99,7 @@ class TaskScales(NamedTuple):
 
     @property
     def plateau_tolerance(self) -> float:
-        """Smallest improvement of the mean's cost that counts (m): ``1e-3 r``."""
+        """Smallest improvement of the mean's cost that counts (m): ``1e-2 r``."""
         return PLATEAU_FRACTION * self.margin
 
 

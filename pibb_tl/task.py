@@ -58,6 +58,11 @@ DEFAULT_SCALING = "length"
 #: metre of path). It keeps PI^BB from wandering once the formula is
 #: satisfied; ``--method paper`` uses 0 (docs/training.md).
 DEFAULT_PATH_WEIGHT = 0.02
+#: Default cost per metre between the trajectory's last point and the goal.
+#: In the length parameterization a late basis function moves the end of the
+#: path as much as an early one moves its middle, so without this term the
+#: end drifts once the formula is satisfied; ``--method paper`` uses 0.
+DEFAULT_GOAL_WEIGHT = 1.0
 
 # Keys of a task file and of its tables. Anything else is a typo or a key from
 # a newer version; both deserve an error rather than being silently ignored.
@@ -69,9 +74,10 @@ _TOP_KEYS = {
 _REQUIRED_KEYS = ("name", "dimension", "start", "goal", "duration", "dt", "formula")
 _DMP_KEYS = {"basis", "alpha_z", "beta_z", "scaling", "amplitude"}
 _SMOOTHING_KEYS = {"k1", "k2"}
-_COST_KEYS = {"mode", "margin", "path_length"}
+_COST_KEYS = {"mode", "margin", "path_length", "goal"}
 #: Settings of the method rather than of the task: defaults a method may pick.
-_METHOD_KEYS = {"dmp.scaling", "smoothing.k1", "smoothing.k2", "cost.mode", "cost.margin", "cost.path_length"}
+_METHOD_KEYS = {"dmp.scaling", "smoothing.k1", "smoothing.k2", "cost.mode", "cost.margin", "cost.path_length",
+                "cost.goal"}
 #: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
 PIBB_KEYS = {
     "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
@@ -154,6 +160,11 @@ class Task:
         :data:`DEFAULT_PATH_WEIGHT`, a dataclass built directly has 0, the
         SPEC's cost exactly). A small weight keeps PI^BB from wandering once
         the formula is satisfied.
+    goal_weight : float
+        Cost per metre of distance between the trajectory's last point and
+        the goal (task file ``[cost] goal``; a task file's default is
+        :data:`DEFAULT_GOAL_WEIGHT`, a dataclass built directly has 0): the
+        motion ends where the task says it ends.
     pibb : Mapping[str, Any]
         ``[pibb]`` settings of the task file (see :data:`PIBB_KEYS`).
     description, source : str
@@ -187,6 +198,7 @@ class Task:
     cost_mode: str = "margin"
     margin: float = DEFAULT_MARGIN
     path_weight: float = 0.0
+    goal_weight: float = 0.0
     pibb: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     description: str = ""
     source: str = "<dict>"
@@ -281,9 +293,19 @@ class Task:
         length = np.linalg.norm(np.diff(Y, axis=-2), axis=-1).sum(axis=-1)
         return self.path_weight * (float(length) if Y.ndim == 2 else length)
 
+    def goal_cost(self, Y: np.ndarray) -> float | np.ndarray:
+        """``goal_weight`` times the distance (m) of the last point of ``Y`` (``(T, D)`` or ``(M, T, D)``) to the goal."""
+        Y = np.asarray(Y, dtype=float)
+        if self.goal_weight == 0.0:
+            return 0.0 if Y.ndim == 2 else np.zeros(Y.shape[0])
+        miss = np.linalg.norm(Y[..., -1, :] - self.goal, axis=-1)
+        return self.goal_weight * (float(miss) if Y.ndim == 2 else miss)
+
     def cost(self, Y: np.ndarray) -> float | np.ndarray:
-        """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``, plus :meth:`path_cost`."""
-        return self.cost_from_smooth_robustness(self.robustness(Y, smooth=True)) + self.path_cost(Y)
+        """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``, plus
+        :meth:`path_cost` and :meth:`goal_cost`."""
+        return (self.cost_from_smooth_robustness(self.robustness(Y, smooth=True)) + self.path_cost(Y)
+                + self.goal_cost(Y))
 
     def replace(self, **changes: Any) -> Task:
         """A copy with some fields changed (re-validated through :meth:`from_dict`)."""
@@ -319,7 +341,8 @@ class Task:
         # Method settings only where the file set them: the others stay
         # defaults, derived again (and choosable by a method) on reading.
         values = {"dmp.scaling": self.scaling, "smoothing.k1": self.k1, "smoothing.k2": self.k2,
-                  "cost.mode": self.cost_mode, "cost.margin": self.margin, "cost.path_length": self.path_weight}
+                  "cost.mode": self.cost_mode, "cost.margin": self.margin, "cost.path_length": self.path_weight,
+                  "cost.goal": self.goal_weight}
         for key in sorted(self.explicit):
             section, _, field = key.partition(".")
             data.setdefault(section, {})[field] = values[key]
@@ -481,6 +504,9 @@ class _TaskReader:
         path_weight = self.number(cost.get("path_length", DEFAULT_PATH_WEIGHT), "cost.path_length")
         if path_weight < 0:
             raise self.fail("cost.path_length", f"must be >= 0, got {path_weight}")
+        goal_weight = self.number(cost.get("goal", DEFAULT_GOAL_WEIGHT), "cost.goal")
+        if goal_weight < 0:
+            raise self.fail("cost.goal", f"must be >= 0, got {goal_weight}")
 
         pibb = dict(self.table(data.get("pibb", {}), "pibb", PIBB_KEYS))
         for key, value in pibb.items():
@@ -503,7 +529,7 @@ class _TaskReader:
             human_workspace=human_region, robot=robot, plane_height=plane_height,
             n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
             amplitude=amplitude, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
-            path_weight=path_weight, pibb=pibb, description=description, source=self.source,
+            path_weight=path_weight, goal_weight=goal_weight, pibb=pibb, description=description, source=self.source,
             explicit=explicit,
         )
         return task

@@ -50,6 +50,7 @@ __all__ = [
     "make_cost_function",
     "regions_visited",
     "method_task",
+    "paper_task",
     "first_satisfied_update",
     "train",
     "save_result",
@@ -90,6 +91,7 @@ class TrainSettings:
     cost_mode: str = "margin"
     margin: float = 0.1
     path_length: float = 0.0
+    goal: float = 0.0
     restarts: int = DEFAULT_RESTARTS
     seed: int = 0
     max_updates: int = DEFAULT_MAX_UPDATES
@@ -137,11 +139,12 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
         # length parameterization; another one chosen in the file gets the paper's.
         lam = task.scales.exploration_variance if task.scaling == "length" else PAPER_LAMBDA
         values.update(cost_mode=task.cost_mode, margin=task.margin, path_length=task.path_weight,
+                      goal=task.goal_weight,
                       restarts=DEFAULT_RESTARTS, lambda_init=lam, lambda_min=lam,
                       min_improvement=task.scales.plateau_tolerance)
     else:
         # The paper's cost exactly: no path-length term.
-        values.update(cost_mode="satisfy", path_length=0.0, restarts=1, patience=None, branch_routes=False,
+        values.update(cost_mode="satisfy", path_length=0.0, goal=0.0, restarts=1, patience=None, branch_routes=False,
                       lambda_init=PAPER_LAMBDA, lambda_min=PAPER_LAMBDA)
     for key, value in task.pibb.items():
         if key in fields and not (method == "paper" and key == "restarts"):
@@ -155,6 +158,15 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
         # Cost 0 is reachable and final in satisfy mode: stop there, not on a plateau.
         values["patience"] = None
     return TrainSettings(**values)
+
+
+#: The paper's cost exactly (SPEC section 5): no margin, no path or goal term.
+PAPER_COST = {"cost.mode": "satisfy", "cost.path_length": 0.0, "cost.goal": 0.0}
+
+
+def paper_task(task: Task | str) -> Task:
+    """``task`` exactly as the paper poses it: its parameterization, smoothing and cost."""
+    return method_task(load_task(task), "paper").replace(**PAPER_COST)
 
 
 def method_task(task: Task, method: str) -> Task:
@@ -191,28 +203,35 @@ def regions_visited(task: Task, trajectory: np.ndarray) -> list[str]:
 class _EnvCost:
     """Cost of a batch of parameter vectors, measured by running a Gymnasium env.
 
-    Uses a vector env with ``workers`` copies (``SyncVectorEnv`` for 0 or 1
-    worker, ``AsyncVectorEnv`` with the ``spawn`` context otherwise: forked
-    workers hang when the parent already holds a GL context).
+    With 0 or 1 worker the environment's :meth:`step_batch` runs all samples
+    of an update at once (the UR5e simulates them in one multi-threaded
+    rollout, bit-identical to one by one). With more, an ``AsyncVectorEnv``
+    of ``workers`` copies (the ``spawn`` context: forked workers hang when
+    the parent already holds a GL context).
     """
 
     def __init__(self, task: Task, env_id: str, workers: int, seed: int) -> None:
         import gymnasium as gym
 
-        n = max(1, workers)
-        if workers > 1:
+        self.vector = workers > 1
+        if self.vector:
             self.envs = gym.make_vec(
-                env_id, num_envs=n, vectorization_mode="async",
+                env_id, num_envs=workers, vectorization_mode="async",
                 vector_kwargs={"context": "spawn"}, task=task,
             )
         else:
-            self.envs = gym.make_vec(env_id, num_envs=1, vectorization_mode="sync", task=task)
-        self.n = n
+            self.envs = gym.make(env_id, task=task)
+        self.n = max(1, workers)
         self.seed = seed
         self.calls = 0
 
     def __call__(self, thetas: np.ndarray) -> np.ndarray:
         thetas = np.atleast_2d(thetas)
+        if not self.vector:
+            self.envs.reset(seed=self.seed + self.calls)
+            self.calls += 1
+            rewards, _ = self.envs.unwrapped.step_batch(thetas)
+            return -rewards
         costs = np.empty(len(thetas))
         for lo in range(0, len(thetas), self.n):
             chunk = thetas[lo : lo + self.n]
@@ -289,6 +308,8 @@ class RestartSummary:
     branch: str = ""
     preference: tuple[float, ...] = ()
     stop_reason: str = ""
+    tracking: dict[str, Any] = dataclasses.field(default_factory=dict)
+    last_sample_costs: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -310,6 +331,14 @@ class TrainResult:
     best_restart: int
     restarts: list[RestartSummary]
 
+    @property
+    def findings(self) -> list:
+        """Why the result holds or fails, where it binds (:func:`pibb_tl.diagnosis.diagnose`)."""
+        from pibb_tl.diagnosis import diagnose
+
+        chosen = self.restarts[self.best_restart]
+        return diagnose(self.task, self.trajectory, chosen.tracking or None, chosen.last_sample_costs)
+
     def summary(self) -> dict[str, Any]:
         """The JSON-ready summary written to ``result.json``."""
         return {
@@ -327,6 +356,7 @@ class TrainResult:
             "rollouts": self.rollouts,
             "wall_time_s": self.wall_time_s,
             "best_restart": self.best_restart,
+            "diagnosis": [f.message for f in self.findings],
             "theta": "theta.npy",
             "restarts": [
                 {
@@ -383,7 +413,7 @@ def evaluate(task: Task, theta: np.ndarray, *, backend: str = "auto") -> dict[st
         Y = task.dmp.positions(theta)
         rho, rho_s = task.robustness(Y), task.robustness(Y, smooth=True)
         return {"trajectory": Y, "robustness": rho, "smooth_robustness": rho_s,
-                "cost": float(task.cost_from_smooth_robustness(rho_s) + task.path_cost(Y)), "satisfied": rho > 0}
+                "cost": float(task.cost(Y)), "satisfied": rho > 0}
     import gymnasium as gym
 
     import pibb_tl.envs  # noqa: F401
@@ -439,8 +469,8 @@ def train(
     task = method_task(load_task(task), method)
     settings = settings_for(task, method, seed=seed, **overrides)
     cost = {"cost.mode": settings.cost_mode, "cost.margin": settings.margin,
-            "cost.path_length": settings.path_length}
-    if (task.cost_mode, task.margin, task.path_weight) != tuple(cost.values()):
+            "cost.path_length": settings.path_length, "cost.goal": settings.goal}
+    if (task.cost_mode, task.margin, task.path_weight, task.goal_weight) != tuple(cost.values()):
         task = task.replace(**cost)
     checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
     if checkpoint_dir is not None:
@@ -453,7 +483,9 @@ def train(
     start = time.perf_counter()
     try:
         for k, restart_seed in enumerate(_restart_seeds(settings.seed, restarts)):
-            b = k % len(steered)
+            b = route_of_restart(k, restarts, len(steered))
+            if any(s.satisfied and s.preference > branches[b].preference for s in summaries):
+                continue  # a more preferred route is already satisfied: this one cannot win
             if b not in cost_fns:
                 cost_fns[b] = make_cost_function(steered[b], backend=backend, workers=workers, seed=seed)
             summary = _run_restart(task, steered[b], settings, cost_fns[b], restart_seed, k, restarts,
@@ -477,6 +509,19 @@ def train(
         updates=sum(s.updates for s in summaries), rollouts=sum(s.rollouts for s in summaries),
         wall_time_s=wall, best_restart=best, restarts=summaries,
     )
+
+
+def route_of_restart(k: int, restarts: int, n_routes: int) -> int:
+    """The route restart ``k`` trains on: the routes' restarts run one route after another.
+
+    Routes come most preferred first (:func:`pibb_tl.logic.routes`); each gets
+    ``restarts // n_routes`` restarts, the first ``restarts % n_routes`` one
+    more. Trying the preferred route first lets :func:`train` skip the
+    restarts of every route that can no longer win.
+    """
+    base, extra = divmod(restarts, n_routes)
+    bounds = np.cumsum([base + (1 if b < extra else 0) for b in range(n_routes)])
+    return int(np.searchsorted(bounds, k, side="right"))
 
 
 def select_restart(summaries: list[RestartSummary]) -> int:
@@ -553,6 +598,8 @@ def _run_restart(
         satisfied=bool(final["satisfied"]), updates=int(result.updates), rollouts=int(result.rollouts),
         wall_time_s=float(result.wall_time_s), first_satisfied_update=first, curve=curve,
         trajectory=np.asarray(final["trajectory"]), stop_reason=result.stop_reason,
+        tracking={k: final[k] for k in ("tracking_errors", "tracking_error_max", "contacts") if k in final},
+        last_sample_costs=np.asarray(result.history.sample_costs[-1]) if len(result.history) else None,
     )
 
 
@@ -587,7 +634,7 @@ def save_result(result: TrainResult, out_dir: str | Path) -> dict[str, Path]:
         title=f"{result.task.name}: cost of the mean ({result.settings.cost_mode})",
     )
     paths["trajectory"] = plots.plot_trajectories(
-        result.task, result.trajectory, out / "trajectory.png",
+        result.task, result.trajectory, out / "trajectory.png", findings=result.findings,
         title=f"{result.task.name}: robustness {result.robustness:+.4f} "
         f"({'satisfied' if result.satisfied else 'NOT satisfied'})",
     )

@@ -225,17 +225,19 @@ def test_train_reagent_through_the_env() -> None:
     through B, not A, never enters O, touches nothing, and is tracked within
     TRACKING_BOUND.
     """
+    from pibb_tl.logic.routes import routes
     from pibb_tl.pibb import PIBB
+    from pibb_tl.training import settings_for
 
     task = load_task(TASK)
-    s = task.pibb
-    M = int(s["samples"])
-    envs = gym.vector.SyncVectorEnv([lambda: gym.make(ID, task=TASK)] * M)
+    s = settings_for(task)
+    # trained towards the preferred route, as pibb_tl.train's first restart is
+    steered = task.replace(formula=str(routes(task.formula)[0].formula))
+    M = s.samples
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make(ID, task=steered)] * M)
     evaluator = UR5eDMPEnv(task=TASK)
-    opt = PIBB(
-        task.n_params, lambda_init=s["lambda_init"], lambda_min=s["lambda_min"],
-        samples=M, eliteness=s["eliteness"], seed=0,
-    )
+    opt = PIBB(task.n_params, lambda_init=s.lambda_init, lambda_min=s.lambda_min,
+               samples=M, eliteness=s.eliteness, seed=0)
     info: dict = {}
     try:
         for _ in range(25):

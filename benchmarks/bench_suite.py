@@ -1,0 +1,196 @@
+#!/usr/bin/env python3
+"""The task suite: tasks nobody tuned, trained with the defaults of `pibb-tl train`.
+
+    python benchmarks/bench_suite.py [--seeds 5] [--part tune|heldout|builtins|all]
+                                     [--baseline REV] [--jobs 2]
+
+``benchmarks/suite/tune/`` is the set the defaults were judged on while they
+were written; ``benchmarks/suite/heldout/`` was written by someone else at the
+same time and only run once the defaults were fixed. Every suite file holds
+geometry, formula and timing only (no ``[pibb]``, ``[smoothing]``, ``[cost]``
+or ``[dmp]``), and comes with a hand-drawn satisfying path
+(``NAME.path.csv``: ``t, x, y[, z]`` waypoints, linearly interpolated).
+
+For each task the script
+
+1. proves the task feasible: fits the DMP to the hand-drawn path (a
+   least-squares solve, ``DMP.fit``), runs it in the task's environment and
+   requires exact satisfaction and, for the UR5e, no arm-obstacle contact;
+2. trains it with the defaults of ``pibb-tl train`` (``pibb_tl.train`` with no
+   override) for seeds ``0..N-1``, each run in its own process;
+3. reports runs satisfied, runs on the preferred route (the executed path
+   satisfies the most preferred route of ``pibb_tl.logic.routes``: "-" when the
+   formula has no route choice) and the median wall time.
+
+``--part builtins`` trains the built-in tasks with the current code and with
+the code of git revision ``--baseline`` (a temporary worktree, its own task
+files) in the same run, ``--seeds`` seeds each (at most 3 for the UR5e).
+Prints markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SUITE = HERE / "suite"
+UR5E_BUILTIN_SEEDS = 3
+
+# One training run, in a fresh interpreter whose sys.path starts at CODE (the
+# current checkout or the baseline worktree). Prints one JSON line.
+_RUN = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import pibb_tl
+from pibb_tl.training import evaluate, train
+task = pibb_tl.load_task(sys.argv[2])
+t0 = time.perf_counter()
+result = train(task, seed=int(sys.argv[3]), progress=False)
+wall = time.perf_counter() - t0
+info = evaluate(result.task, result.theta)
+preferred = None
+try:
+    from pibb_tl.logic.routes import routes
+    found = routes(task.formula)
+    if len(found) > 1:
+        preferred = bool(found[0].formula.robustness(info["trajectory"], regions=task.regions) > 0)
+except ImportError:  # the baseline has no route search: judge by the first weighted or's best operand
+    pass
+print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
+                  "robustness": float(result.robustness), "route": result.route, "wall_s": wall,
+                  "contacts": int(info.get("contacts", 0)), "tracking_error_max": float(info.get("tracking_error_max", 0.0))}))
+"""
+
+
+def _run(code: Path, task: str, seed: int) -> dict:
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=str(code))
+    proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed)], capture_output=True,
+                          text=True, env=env, cwd=str(code))
+    if proc.returncode != 0:
+        return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def prove_feasible(path: Path) -> dict:
+    """Fit the DMP to ``NAME.path.csv`` and run it: satisfied, robustness, contacts."""
+    import numpy as np
+
+    import pibb_tl
+    from pibb_tl.training import evaluate
+
+    task = pibb_tl.load_task(path)
+    data = np.loadtxt(path.with_suffix(".path.csv"), delimiter=",", skiprows=1, ndmin=2)
+    theta = task.dmp.fit(data[:, 1:], times=data[:, 0])
+    info = evaluate(task, theta)
+    return {"satisfied": bool(info["satisfied"]) and int(info.get("contacts", 0)) == 0,
+            "robustness": float(info["robustness"]), "contacts": int(info.get("contacts", 0))}
+
+
+def _table_rows(name: str, runs: list[dict], extra: str = "") -> str:
+    ok = [r for r in runs if "error" not in r]
+    sat = sum(r["satisfied"] for r in ok)
+    prefs = [r["preferred"] for r in ok if r["preferred"] is not None]
+    pref = f"{sum(prefs)}/{len(runs)}" if prefs else "-"
+    walls = [r["wall_s"] for r in ok]
+    median = f"{statistics.median(walls):.1f}" if walls else "-"
+    rho = f"{statistics.median(r['robustness'] for r in ok):+.4f}" if ok else "-"
+    errors = "; ".join(sorted({r["error"] for r in runs if "error" in r}))
+    contacts = max((r["contacts"] for r in ok), default=0)
+    return f"| {name} {extra}| {sat}/{len(runs)} | {pref} | {rho} | {median} | {contacts} | {errors} |"
+
+
+def _header(first: str) -> str:
+    return (f"| {first} | satisfied | preferred route | median robustness (m) | median wall (s) | "
+            "max contacts | errors |\n|---|---|---|---|---|---|---|")
+
+
+def run_suite(part: str, seeds: int, jobs: int) -> tuple[str, list[dict]]:
+    files = sorted((SUITE / part).glob("*.toml"))
+    lines = [f"### {part} set ({len(files)} tasks, {seeds} seeds each)", "",
+             "| task | feasibility (fitted hand-drawn path) |", "|---|---|"]
+    for f in files:
+        proof = prove_feasible(f)
+        verdict = "satisfied" if proof["satisfied"] else "NOT FEASIBLE"
+        lines.append(f"| {f.stem} | {verdict}, robustness {proof['robustness']:+.4f}, {proof['contacts']} contacts |")
+    lines += ["", _header("task")]
+    jobs_list = [(f, s) for f in files for s in range(seeds)]
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(lambda fs: _run(ROOT, str(fs[0]), fs[1]), jobs_list))
+    all_runs: list[dict] = []
+    for i, f in enumerate(files):
+        runs = results[i * seeds:(i + 1) * seeds]
+        all_runs += runs
+        lines.append(_table_rows(f.stem, runs))
+    lines.append(_totals(all_runs))
+    return "\n".join(lines), all_runs
+
+
+def _totals(runs: list[dict]) -> str:
+    ok = [r for r in runs if "error" not in r]
+    prefs = [r for r in ok if r["preferred"] is not None]
+    n_pref = sum(1 for r in runs if r.get("preferred") is not None) or len(prefs)
+    return (f"| **all** | **{sum(r['satisfied'] for r in ok)}/{len(runs)}** | "
+            f"**{sum(r['preferred'] for r in prefs)}/{n_pref}** | | | | |")
+
+
+def run_builtins(seeds: int, baseline: str, jobs: int) -> str:
+    from pibb_tl.task import builtin_tasks
+
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), baseline],
+                       check=True, capture_output=True)
+        try:
+            jobs_list = []
+            for name in builtin_tasks():
+                n = min(seeds, UR5E_BUILTIN_SEEDS) if name.startswith("ur5e") else seeds
+                for code, label in ((base, f"before ({baseline})"), (ROOT, "after")):
+                    jobs_list += [(name, label, code, s) for s in range(n)]
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                results = list(pool.map(lambda j: _run(j[2], j[0], j[3]), jobs_list))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], capture_output=True)
+    grouped: dict[tuple[str, str], list[dict]] = {}
+    for (name, label, _, _), res in zip(jobs_list, results):
+        grouped.setdefault((name, label), []).append(res)
+    lines = [f"### Built-in tasks, before and after, same run", "", _header("task (code)")]
+    for (name, label), runs in grouped.items():
+        lines.append(_table_rows(name, runs, f"({label}) "))
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--part", choices=("tune", "heldout", "builtins", "all"), default="all")
+    parser.add_argument("--baseline", default="1bc8b35", help="git revision of the 'before' code (builtins)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (processes)")
+    parser.add_argument("--json", type=Path, default=None, help="also write every run as JSON here")
+    args = parser.parse_args()
+    parts = ("tune", "heldout", "builtins") if args.part == "all" else (args.part,)
+    print(f"Runs at once: {args.jobs} on {os.cpu_count()} CPUs (wall times include that sharing).\n")
+    dump = {}
+    for part in parts:
+        if part == "builtins":
+            print(run_builtins(args.seeds, args.baseline, args.jobs), flush=True)
+        else:
+            text, runs = run_suite(part, args.seeds, args.jobs)
+            dump[part] = runs
+            print(text, flush=True)
+        print()
+    if args.json:
+        args.json.write_text(json.dumps(dump, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,193 @@
+"""Why a trajectory fails (or only just holds) its formula.
+
+:func:`diagnose` follows the exact robustness of a trajectory down the
+formula to the predicate and the time that decide it, and says so in words::
+
+    F C: closest approach 0.083 m at t = 1.24 s
+    G !O: inside O by 0.020 m at t = 0.61 s
+    tracking: error up to 0.470 m (first above 0.035 m at t = 0.90 s), 27 arm-obstacle contacts
+    exploration: all 20 samples of the last update had the same cost
+
+The descent follows the exact (max/min) semantics of SPEC section 3 on the
+formula in negation normal form: an ``&`` binds through its smallest operand
+(weights applied), an ``|`` through its largest, ``F`` at the time of its best
+value, ``G`` at the time of its worst, ``U`` and ``T`` through the operand
+that limits the best witness. The top-level conjuncts of the formula are
+reported one by one, failing ones first, so each message names the part of
+the formula the user wrote.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from pibb_tl.logic.syntax import (
+    And, Atom, Always, Bottom, Compare, Coord, Eventually, Formula, Not, Or, Then, Top, Until,
+)
+from pibb_tl.task import Task
+
+__all__ = ["Finding", "diagnose", "binding_point"]
+
+# Trackers below this fraction of the task's feature size count as faithful.
+_TRACKING_FRACTION = 0.5
+
+
+class Finding(NamedTuple):
+    """One reason, with where it binds.
+
+    Attributes
+    ----------
+    part : str
+        The part of the formula (a top-level conjunct), ``"tracking"`` or
+        ``"exploration"``.
+    robustness : float
+        Exact robustness of ``part`` at ``t = 0`` (m); NaN for non-formula findings.
+    message : str
+        One line for a person, starting with ``part``.
+    time : float or None
+        Time (s) at which it binds.
+    point : numpy.ndarray or None
+        Trajectory point (D,) at that time, for plots.
+    """
+
+    part: str
+    robustness: float
+    message: str
+    time: float | None
+    point: np.ndarray | None
+
+
+def _sig(f: Formula, Y: np.ndarray, regions: Mapping[str, Any]) -> np.ndarray:
+    return np.asarray(f.signal(Y, regions=regions), dtype=float)
+
+
+def _weighted(values: np.ndarray, weights: Sequence[float] | None, conj: bool) -> np.ndarray:
+    """SPEC section 3's per-operand transforms a_i (and) / o_i (or)."""
+    if not weights:
+        return values
+    wb = np.asarray(weights, dtype=float) / float(sum(weights))
+    pos = values > 0
+    if conj:
+        return np.where(pos, (1 - wb) * values, wb * values)
+    return np.where(pos, wb * values, (1 - wb) * values)
+
+
+def binding_point(f: Formula, Y: np.ndarray, regions: Mapping[str, Any], t: int = 0) -> tuple[Formula, int]:
+    """The predicate (or negated predicate) and sample index that decide ``f`` at sample ``t``.
+
+    ``f`` must be in negation normal form.
+    """
+    if isinstance(f, (And, Or)):
+        vals = np.array([_sig(a, Y, regions)[t] for a in f.args])
+        vals = _weighted(vals, f.weights, isinstance(f, And))
+        i = int(np.argmin(vals) if isinstance(f, And) else np.argmax(vals))
+        return binding_point(f.args[i], Y, regions, t)
+    if isinstance(f, Eventually):
+        s = _sig(f.arg, Y, regions)[t:]
+        return binding_point(f.arg, Y, regions, t + int(np.argmax(s)))
+    if isinstance(f, Always):
+        s = _sig(f.arg, Y, regions)[t:]
+        return binding_point(f.arg, Y, regions, t + int(np.argmin(s)))
+    if isinstance(f, (Until, Then)):
+        left, right = _sig(f.left, Y, regions)[t:], _sig(f.right, Y, regions)[t:]
+        if isinstance(f, Until):
+            # witness t': psi at t' and phi on [t, t'): min(psi_t', min phi_[t, t'))
+            guard = np.concatenate([[np.inf], np.minimum.accumulate(left)[:-1]])
+            cand = np.minimum(right, guard)
+            w = int(np.argmax(cand))
+            if right[w] <= guard[w]:
+                return binding_point(f.right, Y, regions, t + w)
+            return binding_point(f.left, Y, regions, t + int(np.argmin(left[:w])))
+        # phi at t', psi at some t'' > t': min(phi_t', max psi_(t', T))
+        later = np.concatenate([np.maximum.accumulate(right[::-1])[::-1][1:], [-np.inf]])
+        cand = np.minimum(left, later)
+        w = int(np.argmax(cand))
+        if left[w] <= later[w]:
+            return binding_point(f.left, Y, regions, t + w)
+        return binding_point(f.right, Y, regions, t + w + 1 + int(np.argmax(right[w + 1:])))
+    return f, t
+
+
+def _describe(leaf: Formula, value: float, task: Task) -> str:
+    """Words for a predicate's robustness ``value`` (m)."""
+    neg = isinstance(leaf, Not)
+    base = leaf.arg if neg else leaf
+    if isinstance(base, Atom):
+        if neg:
+            return (f"inside {base.name} by {-value:.3f} m" if value < 0
+                    else f"clearance from {base.name} {value:.3f} m")
+        return (f"closest approach to {base.name} {-value:.3f} m" if value < 0
+                else f"inside {base.name} by {value:.3f} m")
+    if isinstance(base, Compare) and isinstance(base.term, Coord):
+        axis = "xyz"[base.term.axis]
+        return f"{leaf} misses by {-value:.3f} m" if value < 0 else f"{leaf} holds by {value:.3f} m ({axis})"
+    if isinstance(base, (Top, Bottom)):
+        return str(leaf)
+    return f"{leaf}: {value:+.3f} m"
+
+
+def _conjuncts(f: Formula) -> list[Formula]:
+    return list(f.args) if isinstance(f, And) and not f.weights else [f]
+
+
+def diagnose(
+    task: Task,
+    trajectory: np.ndarray,
+    info: Mapping[str, Any] | None = None,
+    sample_costs: np.ndarray | None = None,
+) -> list[Finding]:
+    """Findings for an executed trajectory, most binding first.
+
+    Parameters
+    ----------
+    task : Task
+    trajectory : numpy.ndarray, shape (T, D)
+        The executed trajectory (m).
+    info : mapping, optional
+        The environment's ``info`` of the episode (tracking and contact
+        figures of the UR5e are reported when present).
+    sample_costs : numpy.ndarray, shape (M,), optional
+        Costs of the last update's samples: all equal means PI^BB got no
+        signal (reported as ``exploration``).
+
+    Returns
+    -------
+    list of Finding
+        Failing conjuncts (robustness <= 0) first, most violated first; a
+        satisfied formula gives its tightest conjunct alone. Tracking and
+        exploration findings follow.
+    """
+    Y = np.asarray(trajectory, dtype=float)
+    times = np.arange(Y.shape[0]) * task.dt
+    findings: list[Finding] = []
+    for part in _conjuncts(task.formula):
+        rho = float(part.robustness(Y, regions=task.regions))
+        leaf, t = binding_point(part.nnf(), Y, task.regions)
+        value = float(_sig(leaf, Y, task.regions)[t])
+        msg = f"{part}: {_describe(leaf, value, task)} at t = {times[t]:.2f} s"
+        findings.append(Finding(str(part), rho, msg, float(times[t]), Y[t].copy()))
+    findings.sort(key=lambda f: f.robustness)
+    failing = [f for f in findings if f.robustness <= 0]
+    out = failing if failing else findings[:1]
+    if info is not None and "tracking_error_max" in info:
+        errors = np.asarray(info.get("tracking_errors", []), dtype=float)
+        limit = _TRACKING_FRACTION * task.scales.feature
+        contacts = int(info.get("contacts", 0))
+        if float(info["tracking_error_max"]) > limit or contacts:
+            where = ""
+            over = np.flatnonzero(errors > limit)
+            if over.size:
+                where = f" (first above {limit:.3f} m at t = {times[min(over[0], len(times) - 1)]:.2f} s)"
+            out.append(Finding(
+                "tracking", float("nan"),
+                f"tracking: error up to {float(info['tracking_error_max']):.3f} m{where}, "
+                f"{contacts} arm-obstacle contacts", None, None))
+    if sample_costs is not None and len(sample_costs) > 1 and np.ptp(sample_costs) == 0.0:
+        out.append(Finding(
+            "exploration", float("nan"),
+            f"exploration: all {len(sample_costs)} samples of the last update had the same cost "
+            f"({float(sample_costs[0]):.4g}): PI^BB got no signal", None, None))
+    return out
