@@ -541,19 +541,31 @@ def select_restart(summaries: list[RestartSummary]) -> int:
     return max(range(len(summaries)), key=key)
 
 
-def plateau_rule(patience: int | None, min_improvement: float) -> Callable[[PIBB], bool] | None:
+def plateau_rule(
+    patience: int | None, min_improvement: float, task: Task | None = None
+) -> Callable[[PIBB], bool] | None:
     """A PI^BB callback that stops once the mean's cost has stopped improving.
 
     Stops when the best mean cost of the last ``patience`` updates is not
-    lower than the best before them by more than ``min_improvement``. It reads
-    only the optimizer's history, so a resumed run stops where an
-    uninterrupted one does.
+    lower than the best before them by more than ``min_improvement``. With a
+    ``task``, only once some update's mean has satisfied its formula (on the
+    planned trajectory, as :func:`first_satisfied_update`): a restart that has
+    not yet found a satisfying path is not given up on a plateau, it runs to
+    its budget. It reads only the optimizer's history, so a resumed run stops
+    where an uninterrupted one does.
     """
     if patience is None:
         return None
+    seen = {"updates": 0, "satisfied": False}  # means checked so far (a resumed history included)
 
     def stop(pibb: PIBB) -> bool:
         costs = pibb.history.mean_cost
+        if task is not None and not seen["satisfied"]:
+            new = pibb.history.mean[seen["updates"]:]
+            seen["updates"] = len(pibb.history.mean)
+            seen["satisfied"] = first_satisfied_update(task, new) is not None
+            if not seen["satisfied"]:
+                return False
         if len(costs) <= patience:
             return False
         return min(costs[:-patience]) - min(costs[-patience:]) <= min_improvement
@@ -586,7 +598,7 @@ def _run_restart(
         converge_updates=settings.converge_updates,
         checkpoint=checkpoint,
         progress=progress,
-        callback=plateau_rule(settings.patience, settings.min_improvement),
+        callback=plateau_rule(settings.patience, settings.min_improvement, trained),
         description=f"{task.name} restart {index + 1}/{restarts}",
     )
     curve = [float(c) for c in result.history.mean_cost]

@@ -97,9 +97,20 @@ def test_three_way_preference_takes_the_largest_weight(seed):
 def test_case2_route_follows_the_weight(variant, preferred, seed):
     result = train(variant, seed=seed, progress=False)
     assert result.satisfied and result.route[0] == preferred, result.route
-    # both routes were found, so the weights really chose
-    found = {evaluate(result.task, r.theta)["satisfied"] and r.branch for r in result.restarts}
-    assert len(found - {False}) == 2
+    # the preferred route was tried first and won; the other one could not win any more, so it was skipped
+    best = routes(result.task.formula)[0]
+    assert result.restarts[result.best_restart].branch == str(best.formula)
+    assert all(r.branch == str(best.formula) for r in result.restarts)
+
+
+def test_a_less_preferred_route_is_trained_when_the_preferred_one_is_infeasible():
+    # B (preferred, weight 2) lies inside the obstacle: only A can satisfy the formula
+    data = {**THREE_WAY, "formula": "(F A @1 | F B @2) & F G & G !O"}
+    data["regions"] = {**THREE_WAY["regions"], "B": {"shape": "sphere", "center": [0.5, 0.0], "radius": 0.05}}
+    result = train(Task.from_dict(data), seed=0, progress=False, max_updates=60)
+    assert result.satisfied and "A" in result.route and "B" not in result.route
+    branches = [r.branch for r in result.restarts]
+    assert "F B & F G & G !O" in branches and "F A & F G & G !O" in branches
 
 
 @pytest.mark.parametrize("task, preferred", [("ur5e-reagent", "B"), ("ur5e-reagent-prefer-a", "A")])

@@ -76,8 +76,9 @@ def test_cost_modes_follow_spec_section_5():
     margin = Task.from_dict(_with(cost={"mode": "margin", "margin": 0.2}))
     rho_s = satisfy.robustness(Y, smooth=True)
     assert rho_s <= satisfy.robustness(Y) + 1e-12            # soundness
-    assert satisfy.cost(Y) == pytest.approx(max(0.0, -rho_s))
-    assert margin.cost(Y) == pytest.approx(max(0.0, 0.2 - rho_s))
+    extra = satisfy.path_cost(Y) + satisfy.goal_cost(Y)  # the default path and goal terms
+    assert satisfy.cost(Y) == pytest.approx(max(0.0, -rho_s) + extra)
+    assert margin.cost(Y) == pytest.approx(max(0.0, 0.2 - rho_s) + extra)
     assert margin.cost(Y) > 0  # rho~ <= radius 0.1 < margin 0.2
 
 
@@ -164,7 +165,7 @@ def test_path_cost_is_weight_times_length():
     Y = np.hstack([3 * t, 4 * t])                      # a straight 5 m path
     assert task.path_cost(Y) == pytest.approx(0.5 * 5.0)
     assert np.allclose(task.path_cost(np.stack([Y, 2 * Y])), [2.5, 5.0])
-    assert task.cost(Y) == pytest.approx(max(0.0, 0.1 - task.robustness(Y, smooth=True)) + 2.5)
+    assert task.cost(Y) == pytest.approx(max(0.0, 0.1 - task.robustness(Y, smooth=True)) + 2.5 + task.goal_cost(Y))
     with pytest.raises(TaskFileError, match="cost.path_length"):
         Task.from_dict(_with(cost={"path_length": -1.0}))
 
@@ -179,9 +180,11 @@ def test_environment_reward_terms_add_up():
     theta = np.random.default_rng(0).normal(scale=30.0, size=20)
     _, reward, terminated, _, info = env.step(theta)
     assert terminated and reward == pytest.approx(-info["cost"])
-    assert info["cost"] == pytest.approx(info["cost_robustness"] + info["cost_path"])
+    assert info["cost"] == pytest.approx(info["cost_robustness"] + info["cost_path"] + info["cost_goal"])
     task = load_task("case1")
     assert info["cost_path"] == pytest.approx(task.path_cost(info["trajectory"])) and info["cost_path"] > 0
+    miss = np.linalg.norm(info["trajectory"][-1] - task.goal)
+    assert info["cost_goal"] == pytest.approx(task.goal_weight * miss) and info["cost_goal"] > 0
 
 
 def test_paper_method_uses_the_papers_cost():
@@ -190,4 +193,4 @@ def test_paper_method_uses_the_papers_cost():
     task = load_task("case1")
     assert task.path_weight > 0
     paper = settings_for(task, "paper")
-    assert (paper.cost_mode, paper.path_length) == ("satisfy", 0.0)
+    assert (paper.cost_mode, paper.path_length, paper.goal) == ("satisfy", 0.0, 0.0)

@@ -15,9 +15,13 @@ def test_settings_resolution_order():
     assert (reliable.cost_mode, reliable.restarts, reliable.margin) == ("margin", 4, pytest.approx(0.1))
     paper = settings_for(task, "paper")
     assert (paper.cost_mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
-    # the task file's [pibb] table sits between the defaults and the overrides
-    assert reliable.max_updates == task.pibb["max_updates"]
-    assert settings_for(task, max_updates=7, restarts=None).max_updates == 7
+    # the exploration is 5% of the task's extent (1 m for case 1) per weight, in metres
+    assert reliable.lambda_init == reliable.lambda_min == pytest.approx(0.05**2)
+    assert (paper.lambda_init, paper.lambda_min) == (0.05, 0.05)
+    # a task file's [pibb] table sits between the defaults and the overrides
+    tuned = task.replace(**{"pibb.max_updates": 11, "pibb.lambda_init": 0.5})
+    assert (settings_for(tuned).max_updates, settings_for(tuned).lambda_init) == (11, 0.5)
+    assert settings_for(tuned, max_updates=7, restarts=None).max_updates == 7
     with pytest.raises(ValueError, match="unknown training setting 'colour'"):
         settings_for(task, colour=1)
     with pytest.raises(ValueError, match="unknown training method"):
@@ -53,9 +57,9 @@ def test_paper_method_solves_case1_and_is_deterministic():
 
 
 def test_resuming_from_checkpoints_ends_where_the_run_ended(tmp_path):
-    first = train("case2-prefer-b", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
+    first = train("case1", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
     assert len(list((tmp_path / "checkpoints").glob("restart-*.npz"))) == 2
-    resumed = train("case2-prefer-b", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
+    resumed = train("case1", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40)
     assert np.array_equal(first.theta, resumed.theta)
     assert first.updates == resumed.updates
 
