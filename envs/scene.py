@@ -287,7 +287,8 @@ def _region_fields(region: Any, dimension: int, where: str) -> dict[str, Any]:
     fields: dict[str, Any] = {"shape": shape, "center": center}
     if shape in ("sphere", "cylinder"):
         fields["radius"] = _positive(raw, "radius", where)
-    if shape == "cylinder":
+    if shape == "cylinder" and (dimension == 3 or "half_height" in raw):
+        # a planar cylinder is a disc in the plane: its column height comes from the plane
         fields["half_height"] = _positive(raw, "half_height", where)
     if shape == "box":
         if "half_size" not in raw:

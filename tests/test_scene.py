@@ -206,7 +206,9 @@ def test_builds_are_independent() -> None:
         ({"regions": {"A": DuckRegion({"shape": "sphere", "center": [0, 0, 0], "radius": 1})}}, "center"),
         ({"regions": {"A": DuckRegion({"shape": "sphere", "center": [0, 0], "radius": -1})}}, "radius"),
         ({"regions": {"A": DuckRegion({"shape": "box", "center": [0, 0], "half_size": [1]})}}, "half_size"),
-        ({"regions": {"A": DuckRegion({"shape": "cylinder", "center": [0, 0], "radius": 1})}}, "half_height"),
+        # a planar cylinder's half_height is optional (see below), but must be positive when given
+        ({"regions": {"A": DuckRegion({"shape": "cylinder", "center": [0, 0], "radius": 1, "half_height": -1})}},
+         "half_height"),
     ],
 )
 def test_bad_tasks(change: dict[str, Any], message: str) -> None:
@@ -217,3 +219,19 @@ def test_bad_tasks(change: dict[str, Any], message: str) -> None:
         setattr(task, key, value)
     with pytest.raises(ValueError, match=message):
         scene.build_spec(task)
+
+
+def test_planar_cylinder_obstacle_needs_no_half_height() -> None:
+    """A 2-D cylinder is a disc (its half_height is optional); its column gets the plane's height."""
+    from pibb_tl.task import Task
+
+    task = Task.from_dict({
+        "name": "column", "dimension": 2, "robot": "ur5e", "plane_height": 0.3, "start": [0.5, 0.3],
+        "goal": [0.5, -0.3], "duration": 4.0, "dt": 0.02, "formula": "F G & G !O",
+        "regions": {"G": {"shape": "sphere", "center": [0.5, -0.3], "radius": 0.05}},
+        "obstacles": {"O": {"shape": "cylinder", "center": [0.5, 0.0], "radius": 0.05}},
+    })
+    model = scene.build_model(task)
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, scene.OBSTACLE_PREFIX + "O")
+    assert model.geom_type[gid] == mujoco.mjtGeom.mjGEOM_CYLINDER
+    assert model.geom_size[gid][1] == pytest.approx((0.3 + scene.OBSTACLE_CLEARANCE) / 2)

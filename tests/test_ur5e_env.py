@@ -260,3 +260,29 @@ def test_train_reagent_through_the_env() -> None:
     assert task.regions["O"].signed_distance(Y).min() > 0  # never in O
     assert info["contacts"] == 0 and not info["unreachable"]
     assert info["tracking_error_max"] < TRACKING_BOUND
+
+
+def test_step_batch_is_bit_identical_to_one_step_per_sample():
+    """All samples of an update in one multi-threaded rollout equal the episodes run one by one."""
+    env = UR5eDMPEnv(task=TASK)
+    thetas = np.random.default_rng(5).normal(0, 0.03, (5, env.n_params))
+    try:
+        single = []
+        for theta in thetas:
+            env.reset(seed=0)
+            single.append(env.step(theta)[-1])
+        for nthread in (1, 2):
+            env.reset(seed=0)
+            results = env.tracker.track_batch([env._lift(env.task.dmp.positions(t)) for t in thetas], nthread=nthread)
+            for one, batch in zip(single, results):
+                assert np.array_equal(one["ee_positions"], batch.ee_positions)
+                assert np.array_equal(one["joint_positions"], batch.joint_positions)
+                assert one["contacts"] == batch.contacts
+        env.reset(seed=0)
+        rewards, infos = env.step_batch(thetas)
+        for one, batch, reward in zip(single, infos, rewards):
+            assert reward == -one["cost"]
+            for key, value in one.items():
+                assert np.array_equal(np.asarray(value), np.asarray(batch[key])), key
+    finally:
+        env.close()
