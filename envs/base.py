@@ -230,8 +230,11 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
     def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
         """The ``info`` of an episode (robustness, costs...) from its trajectories."""
         task = self.task
-        rho = float(task.robustness(executed))
-        rho_s = float(task.robustness(executed, smooth=True))
+        # A robot's execution reports its clearances from the obstacles: the
+        # whole robot, not only the end effector, must keep the formula.
+        clearances = extra.get("clearances")
+        rho = float(task.robustness(executed, clearances=clearances))
+        rho_s = float(task.robustness(executed, smooth=True, clearances=clearances))
         cost_robustness = float(task.cost_from_smooth_robustness(rho_s))
         cost_path = float(task.path_cost(executed))
         cost_goal = float(task.goal_cost(executed))

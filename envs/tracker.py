@@ -113,6 +113,10 @@ class TrackingResult(NamedTuple):
     """control steps whose target the IK could not reach (``unreachable_tol``)."""
     contacts: int
     """arm-obstacle contacts summed over the control steps (geoms ``obstacle/*``)."""
+    clearances: dict[str, np.ndarray]
+    """obstacle name -> (T,) signed distance (m) from the arm's collision geometry
+    (every moving link) to the obstacle at each control step, negative when
+    they overlap (``mj_geomDistance``), capped at ``clearance_cutoff``."""
     unreachable: bool
     """True when any target was out of reach (``ik_failures > 0``)."""
 
@@ -143,6 +147,10 @@ class CartesianTracker:
         home_key: the keyframe the first IK of a path starts from.
         feedforward: add velocity, gravity and inertial feedforward to the servo
             targets (False: plain position targets, for comparison only).
+        clearance_cutoff: distances (m) between the arm and an obstacle are
+            measured exactly up to this value and reported as this value
+            beyond it (``mj_geomDistance``'s ``distmax``; see
+            :attr:`TrackingResult.clearances`).
     """
 
     def __init__(
@@ -163,6 +171,7 @@ class CartesianTracker:
         joints: Sequence[str] = ARM_JOINTS,
         actuators: Sequence[str] = ARM_ACTUATORS,
         feedforward: bool = True,
+        clearance_cutoff: float = 0.1,
     ) -> None:
         self.model = model
         self.data = data
@@ -235,6 +244,14 @@ class CartesianTracker:
         self._is_obstacle = is_obst
         self._is_arm = (model.body_weldid[model.geom_bodyid] != 0) & ~is_obst
         self._has_obstacles = bool(is_obst.any())
+        # obstacle name -> its geoms, for the whole-arm clearances
+        self._obstacle_geoms: dict[str, list[int]] = {}
+        for g in np.flatnonzero(is_obst):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))[len("obstacle/"):]
+            self._obstacle_geoms.setdefault(name.split("/")[0], []).append(int(g))
+        if not (math.isfinite(clearance_cutoff) and clearance_cutoff > 0):
+            raise ValueError(f"clearance_cutoff must be a positive number of metres, got {clearance_cutoff!r}")
+        self.clearance_cutoff = float(clearance_cutoff)
 
         # private IK data and preallocated buffers
         self._ik = mujoco.MjData(model)
@@ -686,6 +703,7 @@ class CartesianTracker:
             ee[t] = xpos
             if track_contacts:
                 G[t] = gx
+        clearances = self._clearances(S[:, qoff : qoff + nq], G) if track_contacts else {}
         contacts = 0
         if track_contacts:
             for t in np.flatnonzero(self._maybe_contact(G)):
@@ -710,8 +728,71 @@ class CartesianTracker:
             ik_failures=failures,
             contacts=contacts,
             unreachable=failures > 0,
+            clearances=clearances,
         )
         return result, S
+
+    def clearances(self, joint_positions: np.ndarray) -> dict[str, np.ndarray]:
+        """Per obstacle, the arm's signed distance (m) to it at arm poses ``joint_positions`` (T, 6).
+
+        The same measurement the episodes report (:attr:`TrackingResult.clearances`):
+        the smallest ``mj_geomDistance`` between a moving collision geom and
+        the obstacle's geoms, negative when they overlap, capped at
+        :attr:`clearance_cutoff`. Other joints stay at ``model.qpos0``.
+        """
+        Q = np.atleast_2d(np.asarray(joint_positions, dtype=float))
+        m, fk = self.model, self._fk
+        qpos = np.tile(m.qpos0, (Q.shape[0], 1))
+        qpos[:, self.qadr] = Q
+        G = np.empty((Q.shape[0], m.ngeom, 3))
+        for t, q in enumerate(qpos):
+            fk.qpos[:] = q
+            mujoco.mj_kinematics(m, fk)
+            G[t] = fk.geom_xpos
+        return self._clearances(qpos, G)
+
+    def _clearances(self, qpos: np.ndarray, G: np.ndarray) -> dict[str, np.ndarray]:
+        """Per obstacle, the arm's signed distance to it at each pose ``qpos`` (T, nq).
+
+        Only steps at which some arm geom's bounding sphere comes within the
+        cutoff of the obstacle's bounding box are measured exactly; the others
+        are at least the cutoff away.
+        """
+        m, fk = self.model, self._fk
+        cutoff = self.clearance_cutoff
+        T = qpos.shape[0]
+        arm = self._arm_geoms
+        obstacles = np.flatnonzero(self._is_obstacle)
+        # lower bounds (T, arm, obstacle geom) on the distance: bounding sphere to bounding box
+        if self._filter:
+            gap = np.maximum(np.abs(G[:, arm, None, :] - self._obst_center) - self._obst_half, 0.0)
+            lower = np.sqrt((gap * gap).sum(-1)) - self._arm_radius[:, None]
+        else:
+            lower = np.full((T, arm.size, obstacles.size), -np.inf)
+        out: dict[str, np.ndarray] = {}
+        dist = mujoco.mj_geomDistance
+        fq = fk.qpos
+        posed = -1
+        for name, geoms in self._obstacle_geoms.items():
+            cols = np.flatnonzero(np.isin(obstacles, geoms))
+            lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
+            pairs = [(int(arm[i // cols.size]), int(obstacles[cols[i % cols.size]])) for i in range(lb.shape[1])]
+            values = np.full(T, cutoff)
+            for t in np.flatnonzero(lb.min(axis=1) < cutoff):
+                if posed != t:
+                    fq[:] = qpos[t]
+                    mujoco.mj_kinematics(m, fk)
+                    posed = t
+                best = cutoff
+                # nearest candidates first; stop once no pair can beat the best found
+                for i in np.argsort(lb[t]):
+                    if lb[t, i] >= best:
+                        break
+                    g, o = pairs[i]
+                    best = min(best, dist(m, fk, g, o, best, None))
+                values[t] = best
+            out[name] = values
+        return out
 
     def track(
         self,

@@ -7,8 +7,12 @@ trajectory of the action ``theta`` is the end-effector plan; for a planar task
 3-D task they are used as they are. A :class:`~pibb_tl.envs.tracker.CartesianTracker`
 executes the plan on the UR5e in MuJoCo at the task's control rate (``task.dt``;
 ``task.dt / model.opt.timestep`` physics steps per control step), orientation
-held pointing down. The formula is evaluated on the **achieved**
-end-effector path.
+held pointing down. The formula is evaluated on the **achieved** motion:
+regions (places) on the end-effector path, obstacles on the whole arm (the
+smaller of the end effector's signed distance and the arm's collision
+clearance, ``mj_geomDistance``), unless the task file measures an obstacle
+on the end effector only (``measured_on = "end_effector"``). So
+``satisfied`` is never true while any link touches an obstacle of the formula.
 
 ``info`` adds to the base environment's keys:
 
@@ -25,6 +29,11 @@ end-effector path.
 ``joint_limit_hits``       control steps whose IK solution sat on a joint limit
 ``ik_failures``            control steps whose target was out of reach
 ``contacts``               arm-obstacle contacts summed over the control steps
+``clearances``             obstacle name -> ``(T,)`` signed distance (m) from the
+                           arm's collision geometry to it, capped at twice the
+                           task's feature size; with the end effector's own
+                           distance it decides the obstacle atoms
+                           (``robustness``, ``satisfied``: the whole robot)
 ``unreachable``            True when any target was out of reach
 =========================  ====================================================
 
@@ -93,7 +102,10 @@ class UR5eDMPEnv(DMPEnvBase):
             raise ValueError(f"task {task_.name!r}: a planar UR5e task needs plane_height > 0 (m)")
         self.model: mujoco.MjModel = build_model(task_)
         self.data: mujoco.MjData = mujoco.MjData(self.model)
-        self.tracker = CartesianTracker(self.model, self.data, control_dt=self.dt, **(tracker_kwargs or {}))
+        # Arm clearances are measured exactly up to twice the task's feature
+        # size: beyond that an obstacle is clear enough for any margin.
+        kwargs = {"clearance_cutoff": 2.0 * task_.scales.feature, **(tracker_kwargs or {})}
+        self.tracker = CartesianTracker(self.model, self.data, control_dt=self.dt, **kwargs)
         self.camera = camera
         self.render_preset = render_preset
         self._renderer: mujoco.Renderer | None = None
@@ -179,6 +191,7 @@ class UR5eDMPEnv(DMPEnvBase):
             "joint_limit_hits": res.joint_limit_hits,
             "ik_failures": res.ik_failures,
             "contacts": res.contacts,
+            "clearances": res.clearances,
             "unreachable": bool(res.unreachable),
         }
         return achieved, info

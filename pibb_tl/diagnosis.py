@@ -147,8 +147,9 @@ def diagnose(
     trajectory : numpy.ndarray, shape (T, D)
         The executed trajectory (m).
     info : mapping, optional
-        The environment's ``info`` of the episode (tracking and contact
-        figures of the UR5e are reported when present).
+        The environment's ``info`` of the episode: its ``clearances`` make the
+        obstacles whole-robot predicates, as in the episode; tracking and
+        contact figures of the UR5e are reported when present.
     sample_costs : numpy.ndarray, shape (M,), optional
         Costs of the last update's samples: all equal means PI^BB got no
         signal (reported as ``exploration``).
@@ -160,15 +161,17 @@ def diagnose(
         satisfied formula gives its tightest conjunct alone. Tracking and
         exploration findings follow.
     """
-    Y = np.asarray(trajectory, dtype=float)
-    times = np.arange(Y.shape[0]) * task.dt
+    points = np.asarray(trajectory, dtype=float)
+    times = np.arange(points.shape[0]) * task.dt
+    # a robot's obstacles are measured on the whole robot, as the episode did
+    Y, regions = task.with_clearances(points, None if info is None else info.get("clearances"))
     findings: list[Finding] = []
     for part in _conjuncts(task.formula):
-        rho = float(part.robustness(Y, regions=task.regions))
-        leaf, t = binding_point(part.nnf(), Y, task.regions)
-        value = float(_sig(leaf, Y, task.regions)[t])
+        rho = float(part.robustness(Y, regions=regions))
+        leaf, t = binding_point(part.nnf(), Y, regions)
+        value = float(_sig(leaf, Y, regions)[t])
         msg = f"{part}: {_describe(leaf, value, task)} at t = {times[t]:.2f} s"
-        findings.append(Finding(str(part), rho, msg, float(times[t]), Y[t].copy()))
+        findings.append(Finding(str(part), rho, msg, float(times[t]), points[t].copy()))
     findings.sort(key=lambda f: f.robustness)
     failing = [f for f in findings if f.robustness <= 0]
     out = failing if failing else findings[:1]

@@ -42,6 +42,8 @@ __all__ = [
 ]
 
 COST_MODES = ("satisfy", "margin")
+#: What an obstacle of a robot task is measured on (task file ``measured_on``).
+MEASURED_ON = ("robot", "end_effector")
 ROBOTS = ("point", "ur5e")
 
 #: Default cost mode. The paper's ``satisfy`` stops improving at the first
@@ -136,6 +138,13 @@ class Task:
     obstacles : tuple of str
         The names in ``regions`` that are physical obstacles (collision bodies
         in MuJoCo).
+    end_effector_obstacles : tuple of str
+        Obstacles that a robot task evaluates on the end effector's point
+        alone (task file ``measured_on = "end_effector"`` in the obstacle's
+        table). Every other obstacle of a robot task is measured on the whole
+        robot: its atom's robustness is minus the smaller of the end
+        effector's signed distance and the arm's collision clearance
+        (SPEC section 8). A point robot is its point.
     human_workspace : Region or None
         Shaded area of the reagent task (drawn only, never a predicate).
     robot : {"point", "ur5e"}
@@ -185,6 +194,7 @@ class Task:
     formula_text: str
     regions: Mapping[str, Region]
     obstacles: tuple[str, ...] = ()
+    end_effector_obstacles: tuple[str, ...] = ()
     human_workspace: Region | None = None
     robot: str = "point"
     plane_height: float = 0.0
@@ -211,6 +221,7 @@ class Task:
         object.__setattr__(self, "goal", np.asarray(self.goal, dtype=float))
         object.__setattr__(self, "regions", dict(self.regions))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "end_effector_obstacles", tuple(self.end_effector_obstacles))
         object.__setattr__(self, "explicit", frozenset(self.explicit))
 
     # -- derived objects -------------------------------------------------
@@ -262,11 +273,24 @@ class Task:
         return cache[smooth]
 
     # -- robustness and cost --------------------------------------------
-    def robustness(self, Y: np.ndarray, smooth: bool = False) -> float | np.ndarray:
+    @property
+    def robot_obstacles(self) -> tuple[str, ...]:
+        """Obstacles the formula names that a robot task measures on the whole robot."""
+        if self.robot == "point":
+            return ()
+        return tuple(n for n in self.obstacles if n in self.formula.names and n not in self.end_effector_obstacles)
+
+    def robustness(
+        self, Y: np.ndarray, smooth: bool = False, clearances: Mapping[str, np.ndarray] | None = None
+    ) -> float | np.ndarray:
         """Robustness of trajectories ``Y`` (``(T, D)`` -> float, ``(M, T, D)`` -> ``(M,)``).
 
         Exact by default; ``smooth=True`` gives the sound under-approximation
-        ``rho~`` with the task's ``k1``, ``k2``.
+        ``rho~`` with the task's ``k1``, ``k2``. ``clearances`` (obstacle name
+        -> ``(T,)`` or ``(M, T)`` metres: the robot's signed distance to it, as
+        the UR5e environment measures it) makes each of
+        :attr:`robot_obstacles` a whole-robot predicate: its signed distance is
+        the smaller of the end effector's and the robot's.
         """
         Y = np.asarray(Y, dtype=float)
         single = Y.ndim == 2
@@ -276,8 +300,41 @@ class Task:
                 f"task {self.name}: trajectories must have shape (T, {self.dimension}) "
                 f"or (M, T, {self.dimension}), got {Y.shape}"
             )
-        rho = self.evaluator(smooth)(batch)
+        batch, regions = self.with_clearances(batch, clearances)
+        if regions is self.regions:
+            rho = self.evaluator(smooth)(batch)
+        else:
+            cache = self.__dict__.setdefault("_robot_evaluators", {})
+            key = (smooth, id(regions))  # one cached regions mapping per set of measured obstacles
+            if key not in cache:
+                cache[key] = self.formula.compile(regions=regions, smooth=smooth, k1=self.k1, k2=self.k2)
+            rho = cache[key](batch)
         return float(rho[0]) if single else rho
+
+    def with_clearances(
+        self, Y: np.ndarray, clearances: Mapping[str, np.ndarray] | None
+    ) -> tuple[np.ndarray, Mapping[str, Region]]:
+        """Trajectories and regions on which the whole-robot semantics is plain evaluation.
+
+        Returns ``(Y, task.regions)`` when there is nothing to measure on the
+        robot; otherwise ``Y`` with one column per :attr:`robot_obstacles`
+        entry appended (its clearance, ``(T,)`` or ``(M, T)``) and regions
+        that read them: any formula then evaluates (``Formula.robustness``,
+        ``signal``) with the whole-robot obstacles.
+        """
+        names = tuple(n for n in self.robot_obstacles if clearances is not None and n in clearances)
+        if not names:
+            return Y, self.regions
+        cols = [np.broadcast_to(np.asarray(clearances[n], dtype=float), Y.shape[:-1]) for n in names]
+        Y = np.concatenate([Y, np.stack(cols, axis=-1)], axis=-1)
+        cache = self.__dict__.setdefault("_robot_regions", {})
+        if names not in cache:
+            width = self.dimension + len(names)
+            regions = {n: _Augmented(r, self.dimension, width) for n, r in self.regions.items()}
+            for k, n in enumerate(names):
+                regions[n] = _Augmented(self.regions[n], self.dimension, width, column=self.dimension + k)
+            cache[names] = regions
+        return Y, cache[names]
 
     def cost_from_smooth_robustness(self, rho_smooth: np.ndarray | float) -> np.ndarray | float:
         """The cost of SPEC section 5 from the smoothed robustness."""
@@ -334,7 +391,11 @@ class Task:
             "regions": {
                 k: r.to_dict() for k, r in self.regions.items() if k not in self.obstacles
             },
-            "obstacles": {k: self.regions[k].to_dict() for k in self.obstacles},
+            "obstacles": {
+                k: {**self.regions[k].to_dict(), **({"measured_on": "end_effector"}
+                                                    if k in self.end_effector_obstacles else {})}
+                for k in self.obstacles
+            },
             "dmp": {"basis": self.n_basis, "alpha_z": self.alpha_z},
             "pibb": dict(self.pibb),
         }
@@ -368,6 +429,25 @@ class Task:
             region.
         """
         return _TaskReader(data, source).read()
+
+
+@dataclasses.dataclass(frozen=True)
+class _Augmented:
+    """A region read from trajectories with extra columns: ``(..., D + K)``.
+
+    Its signed distance is the region's own on the first ``D`` columns; with a
+    ``column`` (a whole-robot obstacle), the smaller of that and the measured
+    clearance in the column.
+    """
+
+    region: Region
+    points: int
+    dimension: int
+    column: int | None = None
+
+    def signed_distance(self, P: np.ndarray) -> np.ndarray:
+        sd = self.region.signed_distance(P[..., : self.points])
+        return sd if self.column is None else np.minimum(sd, P[..., self.column])
 
 
 class _TaskReader:
@@ -450,6 +530,7 @@ class _TaskReader:
 
         regions: dict[str, Region] = {}
         obstacles: list[str] = []
+        ee_obstacles: list[str] = []
         for section in ("regions", "obstacles"):
             table = self.table(data.get(section, {}), section, None)
             for rname, spec in table.items():
@@ -458,9 +539,17 @@ class _TaskReader:
                     raise self.fail(key, "a region name must be an identifier (letters, digits, _)")
                 if rname in regions:
                     raise self.fail(key, "is defined twice (as a region and as an obstacle)")
-                regions[rname] = self.region(spec, key, dimension)
+                spec = dict(self.table(spec, key, None))
+                measured_on = spec.pop("measured_on", "robot")
                 if section == "obstacles":
+                    self.choice(measured_on, f"{key}.measured_on", MEASURED_ON)
                     obstacles.append(rname)
+                    if measured_on == "end_effector":
+                        ee_obstacles.append(rname)
+                elif "measured_on" in self.table(table[rname], key, None):
+                    raise self.fail(f"{key}.measured_on", "is for obstacles only: a region is always measured "
+                                    "at the end effector")
+                regions[rname] = self.region(spec, key, dimension)
         human = data.get("human_workspace")
         human_region = self.region(human, "human_workspace", dimension) if human is not None else None
 
@@ -526,6 +615,7 @@ class _TaskReader:
         task = Task(
             name=name, dimension=dimension, start=start, goal=goal, duration=duration, dt=dt,
             formula_text=formula_text, regions=regions, obstacles=tuple(obstacles),
+            end_effector_obstacles=tuple(ee_obstacles),
             human_workspace=human_region, robot=robot, plane_height=plane_height,
             n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
             amplitude=amplitude, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,

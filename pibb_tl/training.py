@@ -100,6 +100,10 @@ class TrainSettings:
     patience: int | None = DEFAULT_PATIENCE
     min_improvement: float = 1e-4
     branch_routes: bool = True
+    #: Return each restart's lowest-cost parameters seen (a sample or a mean),
+    #: not its final mean: PI^BB's mean is not monotone, and a restart that
+    #: stops on a plateau may have wandered off its best satisfying path.
+    keep_best: bool = True
     samples: int = 20
     eliteness: float = 10.0
     lambda_init: float = 0.05
@@ -145,6 +149,7 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     else:
         # The paper's cost exactly: no path-length term.
         values.update(cost_mode="satisfy", path_length=0.0, goal=0.0, restarts=1, patience=None, branch_routes=False,
+                      keep_best=False,
                       lambda_init=PAPER_LAMBDA, lambda_min=PAPER_LAMBDA)
     for key, value in task.pibb.items():
         if key in fields and not (method == "paper" and key == "restarts"):
@@ -603,9 +608,10 @@ def _run_restart(
     )
     curve = [float(c) for c in result.history.mean_cost]
     first = first_satisfied_update(task, result.history.mean)
-    final = evaluate(task, result.theta, backend=backend)
+    theta = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
+    final = evaluate(task, theta, backend=backend)
     return RestartSummary(
-        seed=seed, theta=np.asarray(result.theta), cost=float(final["cost"]),
+        seed=seed, theta=np.asarray(theta), cost=float(final["cost"]),
         robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
         satisfied=bool(final["satisfied"]), updates=int(result.updates), rollouts=int(result.rollouts),
         wall_time_s=float(result.wall_time_s), first_satisfied_update=first, curve=curve,
