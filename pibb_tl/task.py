@@ -358,11 +358,11 @@ class Task:
         miss = np.linalg.norm(Y[..., -1, :] - self.goal, axis=-1)
         return self.goal_weight * (float(miss) if Y.ndim == 2 else miss)
 
-    def cost(self, Y: np.ndarray) -> float | np.ndarray:
+    def cost(self, Y: np.ndarray, clearances: Mapping[str, np.ndarray] | None = None) -> float | np.ndarray:
         """Cost ``J`` of trajectories ``Y``: ``max(0, -rho~)`` or ``max(0, m - rho~)``, plus
-        :meth:`path_cost` and :meth:`goal_cost`."""
-        return (self.cost_from_smooth_robustness(self.robustness(Y, smooth=True)) + self.path_cost(Y)
-                + self.goal_cost(Y))
+        :meth:`path_cost` and :meth:`goal_cost` (``clearances`` as in :meth:`robustness`)."""
+        rho_s = self.robustness(Y, smooth=True, clearances=clearances)
+        return self.cost_from_smooth_robustness(rho_s) + self.path_cost(Y) + self.goal_cost(Y)
 
     def replace(self, **changes: Any) -> Task:
         """A copy with some fields changed (re-validated through :meth:`from_dict`)."""

@@ -67,8 +67,10 @@ def test_info_contract(env: UR5eDMPEnv) -> None:
     np.testing.assert_allclose(info["planned_trajectory"], task.dmp.positions(theta))
     np.testing.assert_allclose(info["planned_ee_positions"][:, 2], task.plane_height)
     # the formula is evaluated on the achieved path
-    assert info["robustness"] == pytest.approx(task.robustness(info["trajectory"]))
-    assert reward == pytest.approx(-task.cost(info["trajectory"]))
+    # obstacles on the whole arm: the end effector's distance and the arm's clearance
+    assert info["robustness"] == pytest.approx(task.robustness(info["trajectory"], clearances=info["clearances"]))
+    assert info["robustness"] <= task.robustness(info["trajectory"]) + 1e-12
+    assert reward == pytest.approx(-task.cost(info["trajectory"], clearances=info["clearances"]))
     for key in ("tracking_error_max", "tracking_error_mean"):
         assert isinstance(info[key], float) and info[key] >= 0
     for key in ("joint_limit_hits", "ik_failures", "contacts"):
@@ -283,6 +285,10 @@ def test_step_batch_is_bit_identical_to_one_step_per_sample():
         for one, batch, reward in zip(single, infos, rewards):
             assert reward == -one["cost"]
             for key, value in one.items():
-                assert np.array_equal(np.asarray(value), np.asarray(batch[key])), key
+                if isinstance(value, dict):  # clearances: obstacle name -> (T,)
+                    assert value.keys() == batch[key].keys()
+                    assert all(np.array_equal(value[k], batch[key][k]) for k in value), key
+                else:
+                    assert np.array_equal(np.asarray(value), np.asarray(batch[key])), key
     finally:
         env.close()
