@@ -24,7 +24,7 @@ For each task the script
 
 ``--part builtins`` trains the built-in tasks with the current code and with
 the code of git revision ``--baseline`` (a temporary worktree, its own task
-files) in the same run, ``--seeds`` seeds each (at most 3 for the UR5e).
+files) in the same run, ``--builtin-seeds`` seeds each (20; 3 for the UR5e).
 Prints markdown tables.
 """
 
@@ -171,25 +171,42 @@ def run_builtins(seeds: int, baseline: str, jobs: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=5, help="seeds per suite task")
+    parser.add_argument("--builtin-seeds", type=int, default=20, help="seeds per built-in point task")
     parser.add_argument("--part", choices=("tune", "heldout", "builtins", "all"), default="all")
     parser.add_argument("--baseline", default="1bc8b35", help="git revision of the 'before' code (builtins)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (processes)")
     parser.add_argument("--json", type=Path, default=None, help="also write every run as JSON here")
+    parser.add_argument("--doc", type=Path, default=None,
+                        help="also write the tables as the suite section of this markdown file "
+                        "(docs/benchmarks.md), replacing the section there")
     args = parser.parse_args()
     parts = ("tune", "heldout", "builtins") if args.part == "all" else (args.part,)
-    print(f"Runs at once: {args.jobs} on {os.cpu_count()} CPUs (wall times include that sharing).\n")
-    dump = {}
+    head = f"Runs at once: {args.jobs} on {os.cpu_count()} CPUs (wall times include that sharing).\n"
+    print(head)
+    dump, texts = {}, [head]
     for part in parts:
         if part == "builtins":
-            print(run_builtins(args.seeds, args.baseline, args.jobs), flush=True)
+            text = run_builtins(args.builtin_seeds, args.baseline, args.jobs)
         else:
-            text, runs = run_suite(part, args.seeds, args.jobs)
-            dump[part] = runs
-            print(text, flush=True)
-        print()
+            text, dump[part] = run_suite(part, args.seeds, args.jobs)
+        print(text + "\n", flush=True)
+        texts.append(text + "\n")
     if args.json:
         args.json.write_text(json.dumps(dump, indent=1))
+    if args.doc:
+        write_section(args.doc, "\n".join(texts), " ".join(sys.argv[1:]))
+
+
+SECTION = "## Task suite: defaults on tasks nobody tuned"
+
+
+def write_section(doc: Path, body: str, argv: str) -> None:
+    """Replace (or append) the suite section of ``doc``; the rest of the file stays."""
+    text = doc.read_text() if doc.is_file() else ""
+    before = text.split(SECTION)[0].rstrip() + "\n\n" if text else ""
+    doc.write_text(f"{before}{SECTION}\n\n`python benchmarks/bench_suite.py {argv}` "
+                   "(see the script's docstring for what each column means)\n\n" + body)
 
 
 if __name__ == "__main__":

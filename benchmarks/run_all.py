@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+SUITE_SECTION = "## Task suite: defaults on tasks nobody tuned"
 BENCHMARKS = [
     ("wTLTL robustness vs rtamt", ["bench_robustness.py"]),
     ("DMP rollouts vs movement_primitives", ["bench_dmp.py"]),
@@ -51,7 +52,11 @@ def main() -> None:
         "(rendering is EGL through Mesa llvmpipe on the CPU). Do not edit by hand. These machines are "
         "shared and noisy: compare the ratios, which are measured in the same run.\n\n"
     )
-    args.out.write_text(header + "\n".join(sections))
+    # The task suite's section (benchmarks/bench_suite.py --doc, about 30 minutes) is kept as it is.
+    suite = ""
+    if args.out.is_file() and SUITE_SECTION in args.out.read_text():
+        suite = "\n" + SUITE_SECTION + args.out.read_text().split(SUITE_SECTION, 1)[1]
+    args.out.write_text(header + "\n".join(sections) + suite)
     print(f"wrote {args.out}")
 
 
