@@ -48,8 +48,28 @@ UR5E_BUILTIN_SEEDS = 3
 # One training run, in a fresh interpreter whose sys.path starts at CODE (the
 # current checkout or the baseline worktree). Prints one JSON line.
 _RUN = r"""
-import json, sys, time
-sys.path.insert(0, sys.argv[1])
+import importlib.abc, importlib.util, json, os, sys, time
+CODE = sys.argv[1]
+
+
+class _Layout(importlib.abc.MetaPathFinder):
+    # pibb_tl, pibb_tl.envs and pibb_tl.assets from CODE's own folders (the
+    # user's layout maps envs/ and assets/ into the package), ahead of whatever
+    # installation the interpreter has.
+    def find_spec(self, name, path, target=None):
+        for pkg, folder in (("pibb_tl.envs", "envs"), ("pibb_tl.assets", "assets"), ("pibb_tl", "pibb_tl")):
+            if name == pkg or name.startswith(pkg + "."):
+                base = os.path.join(CODE, folder, *name[len(pkg):].lstrip(".").split(".")) if name != pkg else os.path.join(CODE, folder)
+                if os.path.isdir(base):
+                    return importlib.util.spec_from_file_location(
+                        name, os.path.join(base, "__init__.py"), submodule_search_locations=[base])
+                if os.path.isfile(base + ".py"):
+                    return importlib.util.spec_from_file_location(name, base + ".py")
+                return None
+        return None
+
+
+sys.meta_path.insert(0, _Layout())
 import numpy as np
 import pibb_tl
 from pibb_tl.training import evaluate, train

@@ -58,6 +58,7 @@ __all__ = [
 
 METHODS = ("reliable", "paper")
 DEFAULT_RESTARTS = 4
+DEFAULT_EXTRA_RESTARTS = 4
 DEFAULT_MAX_UPDATES = 300
 #: Margin-mode stopping rule: a restart stops once its best mean cost has not
 #: improved by more than ``min_improvement`` (the task's plateau tolerance,
@@ -93,6 +94,9 @@ class TrainSettings:
     path_length: float = 0.0
     goal: float = 0.0
     restarts: int = DEFAULT_RESTARTS
+    #: When none of the ``restarts`` satisfies the formula, up to this many
+    #: more run (over the routes, most preferred first) until one does.
+    extra_restarts: int = DEFAULT_EXTRA_RESTARTS
     seed: int = 0
     max_updates: int = DEFAULT_MAX_UPDATES
     max_rollouts: int | None = None
@@ -148,7 +152,8 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
                       min_improvement=task.scales.plateau_tolerance)
     else:
         # The paper's cost exactly: no path-length term.
-        values.update(cost_mode="satisfy", path_length=0.0, goal=0.0, restarts=1, patience=None, branch_routes=False,
+        values.update(cost_mode="satisfy", path_length=0.0, goal=0.0, restarts=1, extra_restarts=0,
+                      patience=None, branch_routes=False,
                       keep_best=False,
                       lambda_init=PAPER_LAMBDA, lambda_min=PAPER_LAMBDA)
     for key, value in task.pibb.items():
@@ -486,14 +491,17 @@ def train(
     cost_fns: dict[int, Any] = {}
     summaries: list[RestartSummary] = []
     start = time.perf_counter()
+    total = restarts + settings.extra_restarts
     try:
-        for k, restart_seed in enumerate(_restart_seeds(settings.seed, restarts)):
-            b = route_of_restart(k, restarts, len(steered))
+        for k, restart_seed in enumerate(_restart_seeds(settings.seed, total)):
+            if k >= restarts and any(s.satisfied for s in summaries):
+                break  # the extra restarts are only for a run that has nothing satisfied yet
+            b = route_of_restart(k, restarts, len(steered)) if k < restarts else (k - restarts) % len(steered)
             if any(s.satisfied and s.preference > branches[b].preference for s in summaries):
                 continue  # a more preferred route is already satisfied: this one cannot win
             if b not in cost_fns:
                 cost_fns[b] = make_cost_function(steered[b], backend=backend, workers=workers, seed=seed)
-            summary = _run_restart(task, steered[b], settings, cost_fns[b], restart_seed, k, restarts,
+            summary = _run_restart(task, steered[b], settings, cost_fns[b], restart_seed, k, restarts if k < restarts else total,
                                    checkpoint_dir, progress, backend)
             summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
             summary.preference = branches[b].preference

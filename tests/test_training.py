@@ -103,3 +103,14 @@ def test_a_3d_task_trains_end_to_end():
     _, reward, _, _, info = env.step(result.theta)
     assert info["satisfied"] and info["robustness"] == pytest.approx(result.robustness)
     assert reward == pytest.approx(-info["cost"])
+
+
+def test_extra_restarts_run_only_while_nothing_is_satisfied():
+    # a budget too small to satisfy case 1: the planned restart and all 4 extra ones run
+    starved = train("case1", seed=2, progress=False, restarts=1, max_updates=5)
+    assert not starved.satisfied and len(starved.restarts) == 1 + 4
+    assert len({r.seed for r in starved.restarts}) == 5
+    # a satisfied planned restart: no extra one
+    fed = train("case1", seed=2, progress=False, restarts=1)
+    assert fed.satisfied and len(fed.restarts) == 1
+    assert train("case1", seed=2, progress=False, restarts=1, max_updates=5, extra_restarts=0).restarts[0].updates == 5
