@@ -6,7 +6,9 @@
 
 ``benchmarks/suite/tune/`` is the set the defaults were judged on while they
 were written; ``benchmarks/suite/heldout/`` was written by someone else at the
-same time and only run once the defaults were fixed. Every suite file holds
+same time and only run once the defaults were fixed; ``heldout2/`` was written
+later, after a change made in view of ``heldout``'s first results (the extra
+restarts), and only run after it (docs/benchmarks.md tells the story). Every suite file holds
 geometry, formula and timing only (no ``[pibb]``, ``[smoothing]``, ``[cost]``
 or ``[dmp]``), and comes with a hand-drawn satisfying path
 (``NAME.path.csv``: ``t, x, y[, z]`` waypoints, linearly interpolated).
@@ -193,7 +195,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=5, help="seeds per suite task")
     parser.add_argument("--builtin-seeds", type=int, default=20, help="seeds per built-in point task")
-    parser.add_argument("--part", choices=("tune", "heldout", "builtins", "all"), default="all")
+    sets = sorted(p.name for p in SUITE.iterdir() if p.is_dir())
+    parser.add_argument("--part", choices=(*sets, "builtins", "all"), default="all",
+                        help="a suite set (a folder of benchmarks/suite/), the built-in tasks, or all")
     parser.add_argument("--baseline", default="1bc8b35", help="git revision of the 'before' code (builtins)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (processes)")
     parser.add_argument("--json", type=Path, default=None, help="also write every run as JSON here")
@@ -201,7 +205,7 @@ def main() -> None:
                         help="also write the tables as the suite section of this markdown file "
                         "(docs/benchmarks.md), replacing the section there")
     args = parser.parse_args()
-    parts = ("tune", "heldout", "builtins") if args.part == "all" else (args.part,)
+    parts = (*sets, "builtins") if args.part == "all" else (args.part,)
     head = f"Runs at once: {args.jobs} on {os.cpu_count()} CPUs (wall times include that sharing).\n"
     print(head)
     dump, texts = {}, [head]
