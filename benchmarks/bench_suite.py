@@ -83,11 +83,18 @@ info = evaluate(result.task, result.theta)
 preferred = None
 try:
     from pibb_tl.logic.routes import routes
-    found = routes(task.formula)
-    if len(found) > 1:
-        preferred = bool(found[0].formula.robustness(info["trajectory"], regions=task.regions) > 0)
-except ImportError:  # the baseline has no route search: judge by the first weighted or's best operand
-    pass
+except ImportError:  # a baseline without the route search: judged by this checkout's routes
+    spec = importlib.util.spec_from_file_location("pibb_tl.logic.routes",
+                                                  os.path.join(sys.argv[4], "pibb_tl", "logic", "routes.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    routes = module.routes
+found = routes(task.formula)
+if len(found) > 1:
+    Y, regions = info["trajectory"], task.regions
+    if hasattr(task, "with_clearances"):
+        Y, regions = task.with_clearances(Y, info.get("clearances"))
+    preferred = bool(found[0].formula.robustness(Y, regions=regions) > 0)
 print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
                   "robustness": float(result.robustness), "route": result.route, "wall_s": wall,
                   "contacts": int(info.get("contacts", 0)), "tracking_error_max": float(info.get("tracking_error_max", 0.0))}))
@@ -96,7 +103,7 @@ print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
 
 def _run(code: Path, task: str, seed: int) -> dict:
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=str(code))
-    proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT)], capture_output=True,
                           text=True, env=env, cwd=str(code))
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
