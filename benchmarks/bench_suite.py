@@ -221,6 +221,7 @@ def main() -> None:
             text = run_builtins(args.builtin_seeds, args.baseline, args.jobs)
         else:
             text, dump[part] = run_suite(part, args.seeds, args.jobs)
+        text = text.replace("\n\n", f"\n\n{head}\n", 1)  # each part says how it was run
         print(text + "\n", flush=True)
         texts.append(text + "\n")
     if args.json:
@@ -233,11 +234,27 @@ SECTION = "## Task suite: defaults on tasks nobody tuned"
 
 
 def write_section(doc: Path, body: str, argv: str) -> None:
-    """Replace (or append) the suite section of ``doc``; the rest of the file stays."""
+    """Write the tables of this run into the suite section of ``doc``.
+
+    Each part is a ``### `` subsection; the parts run now replace their old
+    subsections, the others (from an earlier run) stay. The rest of the file
+    stays as it is.
+    """
     text = doc.read_text() if doc.is_file() else ""
-    before = text.split(SECTION)[0].rstrip() + "\n\n" if text else ""
-    doc.write_text(f"{before}{SECTION}\n\n`python benchmarks/bench_suite.py {argv}` "
-                   "(see the script's docstring for what each column means)\n\n" + body)
+    before, _, old = text.partition(SECTION)
+    parts = _subsections(old)
+    parts.update(_subsections(body))
+    header = (f"{SECTION}\n\nEach part below comes from `python benchmarks/bench_suite.py --part PART --doc "
+              f"docs/benchmarks.md` (this run: `{argv}`); see the script's docstring for the columns.\n\n")
+    doc.write_text((before.rstrip() + "\n\n" if before.strip() else "") + header + "\n".join(parts.values()))
+
+
+def _subsections(text: str) -> dict[str, str]:
+    """``### `` subsections of ``text`` keyed by their title's first word."""
+    out: dict[str, str] = {}
+    for chunk in text.split("\n### ")[1:] if not text.startswith("### ") else ("\n" + text).split("\n### ")[1:]:
+        out[chunk.split()[0]] = "### " + chunk.rstrip() + "\n"
+    return out
 
 
 if __name__ == "__main__":
