@@ -578,9 +578,13 @@ class _TaskReader:
         if not isinstance(formula_text, str):
             raise self.fail("formula", f"must be a string, got {formula_text!r}")
         try:
-            names = parse(formula_text, names=regions, context=f"task {name}").names
+            parsed = parse(formula_text, names=regions, context=f"task {name}")
         except FormulaSyntaxError as exc:
             raise self.fail("formula", "\n" + str(exc)) from None
+        names = parsed.names
+        beyond = sorted("xyz"[a] for a in parsed.axes if a >= dimension)
+        if beyond:
+            raise self.fail("formula", f"uses coordinate {', '.join(beyond)} but the task has dimension {dimension}")
         scales = task_scales((start, goal), regions, names, int(round(duration / dt)) + 1)
 
         smoothing = self.table(data.get("smoothing", {}), "smoothing", _SMOOTHING_KEYS)

@@ -194,3 +194,8 @@ def test_paper_method_uses_the_papers_cost():
     assert task.path_weight > 0
     paper = settings_for(task, "paper")
     assert (paper.cost_mode, paper.path_length, paper.goal) == ("satisfy", 0.0, 0.0)
+
+
+def test_a_formula_may_only_use_the_tasks_coordinates():
+    with pytest.raises(TaskFileError, match="uses coordinate z but the task has dimension 2"):
+        Task.from_dict(_with(formula="F A & G (z > 0)"))
