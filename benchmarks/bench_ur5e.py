@@ -1,6 +1,6 @@
 """UR5e environment benchmark: one command, prints a markdown table.
 
-    python benchmarks/bench_ur5e.py [--task ur5e-reagent] [--episodes 20] [--train] [--updates N]
+    python benchmarks/bench_ur5e.py [--task ur5e-reagent] [--episodes 20] [--train]
 
 Rows:
 
@@ -8,9 +8,14 @@ Rows:
   against raw ``mj_step`` for the same number of physics steps, measured in the
   same run on the same model (target: at most 2x), and the IK pass alone;
 * the tracker's figures on the learned-like episode: tracking error max/mean;
-* with ``--train``: wall time to train the task with PI^BB through the
-  environment (samples of one update through a ``SyncVectorEnv``; target at
-  most 60 s on 2 cores).
+* the samples of one update (20 episodes) one by one (``step``) against one
+  batched call (``step_batch``: the physics of all of them in one
+  ``mujoco.rollout``, 1 and all threads), bit-identical results;
+* with ``--train``: wall time of ``pibb_tl.train`` with the defaults of
+  ``pibb-tl train`` (target at most 60 s on 2 cores).
+
+Random thetas have the default exploration std of the task (5% of its extent,
+in metres of displacement: the length parameterization).
 """
 
 from __future__ import annotations
@@ -39,14 +44,16 @@ def _best(fn, repeats: int) -> float:
 
 
 def bench_episode(
-    task: str, episodes: int, theta: np.ndarray | None = None, label: str = "random theta (std 20)"
+    task: str, episodes: int, theta: np.ndarray | None = None, label: str = "random theta"
 ) -> list[tuple[str, str, str]]:
     """Episodes of ``theta`` (or random thetas) against raw mj_step of the same count."""
     env = UR5eDMPEnv(task=task)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     if theta is None:
-        thetas = rng.normal(0.0, 20.0, (episodes, env.n_params))
+        std = env.task.scales.exploration_std
+        label = f"{label} (std {std:.3f} m)"
+        thetas = rng.normal(0.0, std, (episodes, env.n_params))
     else:
         thetas = np.repeat(np.asarray(theta, float)[None], episodes, axis=0)
     n_phys = (env.task.n_steps - 1) * env.tracker.n_substeps
@@ -71,10 +78,17 @@ def bench_episode(
         for P in paths:
             tr.plan(P)
 
+    Q = [tr.plan(P)[0] for P in paths]
+
+    def clearance_fn() -> None:
+        for q in Q:
+            tr.clearances(q)
+
     episodes_fn()  # warm up (compiles the formula, caches)
     t_ep = _best(episodes_fn, 3) / episodes
     t_raw = _best(raw_fn, 3) / episodes
     t_plan = _best(plan_fn, 3) / episodes
+    t_clear = _best(clearance_fn, 3) / episodes
     infos = [env.step(th)[-1] for th in thetas[:5]]
     env.close()
     free = [i for i in infos if i["contacts"] == 0]
@@ -88,6 +102,8 @@ def bench_episode(
         ("raw mj_step, same steps (arm free)", f"{t_raw * 1e3:.2f} ms", f"{t_raw / n_phys * 1e6:.2f} us per mj_step"),
         (f"ratio episode / raw, {label}", f"{t_ep / t_raw:.2f}x", "target <= 2x (contacts make mj_step itself dearer)"),
         (f"IK of the path (tracker.plan), {label}", f"{t_plan * 1e3:.2f} ms", f"{env.task.n_steps} points"),
+        (f"whole-arm clearances (tracker.clearances), {label}", f"{t_clear * 1e3:.2f} ms",
+         "mj_geomDistance, arm links x obstacles, pruned by bounding volumes; part of the episode time"),
     ]
     if free:
         rows.append(
@@ -100,42 +116,57 @@ def bench_episode(
     return rows
 
 
-def bench_train(task: str, updates: int | None) -> tuple[list[tuple[str, str, str]], np.ndarray]:
-    from pibb_tl.pibb import PIBB
+def bench_batch(task: str, samples: int = 20) -> list[tuple[str, str, str]]:
+    """One update's samples: one by one against ``step_batch`` (1 thread, all threads)."""
+    env = UR5eDMPEnv(task=task)
+    thetas = np.random.default_rng(1).normal(0.0, env.task.scales.exploration_std, (samples, env.n_params))
 
-    env0 = UR5eDMPEnv(task=task)
-    t = env0.task
-    settings = dict(t.pibb)
-    samples = int(settings.get("samples", 20))
-    n_updates = int(updates or settings.get("max_updates", 100))
-    envs = gym.vector.SyncVectorEnv([lambda: gym.make("pibb_tl/UR5eDMP-v0", task=task)] * samples)
-    opt = PIBB(
-        t.n_params,
-        lambda_init=float(settings.get("lambda_init", 0.05)),
-        lambda_min=float(settings.get("lambda_min", 0.05)),
-        samples=samples,
-        eliteness=float(settings.get("eliteness", 10)),
-        seed=int(settings.get("seed", 0)),
-    )
+    def one_by_one() -> list:
+        out = []
+        for th in thetas:
+            env.reset(seed=0)
+            out.append(env.step(th)[-1])
+        return out
+
+    def batched(nthread: int) -> list:
+        env.reset(seed=0)
+        original = env.tracker.track_batch
+        env.tracker.track_batch = lambda paths, nthread=nthread: original(paths, nthread=nthread)
+        try:
+            return env.step_batch(thetas)[1]
+        finally:
+            env.tracker.track_batch = original
+
+    one_by_one()
+    t1 = _best(one_by_one, 3) / samples
+    threads = sorted({1, os.cpu_count() or 1})
+    times = {n: _best(lambda n=n: batched(n), 3) / samples for n in threads}
+    same = all(np.array_equal(a["trajectory"], b["trajectory"]) and a["cost"] == b["cost"]
+               for a, b in zip(one_by_one(), batched(threads[-1])))
+    env.close()
+    rows = [("update's episodes one by one (step)", f"{1 / t1:.1f} episodes/s", f"{t1 * 1e3:.2f} ms per episode")]
+    for n, t in times.items():
+        rows.append((f"update's episodes batched (step_batch), {n} thread(s)", f"{1 / t:.1f} episodes/s",
+                     f"{t1 / t:.2f}x one by one; bit-identical: {same}"))
+    return rows
+
+
+def bench_train(task: str) -> tuple[list[tuple[str, str, str]], np.ndarray]:
+    from pibb_tl.training import evaluate, train
+
     t0 = time.perf_counter()
-    for _ in range(n_updates):
-        thetas = opt.ask()
-        envs.reset(seed=0)
-        _, reward, _, _, _ = envs.step(thetas)
-        opt.tell(thetas, -np.asarray(reward))
+    result = train(task, seed=0, progress=False)
     wall = time.perf_counter() - t0
-    env0.reset(seed=0)
-    info = env0.step(opt.mean)[-1]
-    envs.close()
-    env0.close()
+    info = evaluate(result.task, result.theta)
     return [
         (
-            f"train {task} ({n_updates} updates x {samples} samples)",
+            f"pibb_tl.train {task} (defaults of pibb-tl train, seed 0)",
             f"{wall:.1f} s",
-            f"satisfied={info['satisfied']} rho={info['robustness']:.4f} "
-            f"tracking max {info['tracking_error_max'] * 1e3:.2f} mm, contacts {info['contacts']}; target <= 60 s",
+            f"satisfied={info['satisfied']} rho={info['robustness']:.4f} route {'-'.join(result.route)}, "
+            f"{result.updates} updates, tracking max {info['tracking_error_max'] * 1e3:.2f} mm, "
+            f"contacts {info['contacts']}; target <= 60 s",
         )
-    ], opt.mean.copy()
+    ], result.theta.copy()
 
 
 def main() -> None:
@@ -143,11 +174,11 @@ def main() -> None:
     p.add_argument("--task", default="ur5e-reagent")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--train", action="store_true", help="also time training the task")
-    p.add_argument("--updates", type=int, default=None, help="PI^BB updates for --train")
     args = p.parse_args()
     rows = bench_episode(args.task, args.episodes)
+    rows += bench_batch(args.task)
     if args.train:
-        train_rows, theta = bench_train(args.task, args.updates)
+        train_rows, theta = bench_train(args.task)
         rows += bench_episode(args.task, args.episodes, theta, "learned theta")
         rows += train_rows
     print(f"| measure ({os.cpu_count()} CPUs, mujoco {mujoco.__version__}) | value | notes |")
