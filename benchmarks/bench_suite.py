@@ -192,7 +192,7 @@ def run_builtins(seeds: int, baseline: str, jobs: int) -> str:
     grouped: dict[tuple[str, str], list[dict]] = {}
     for (name, label, _, _), res in zip(jobs_list, results):
         grouped.setdefault((name, label), []).append(res)
-    lines = [f"### Built-in tasks, before and after, same run", "", _header("task (code)")]
+    lines = ["### Built-in tasks, before and after, same run", "", _header("task (code)")]
     for (name, label), runs in grouped.items():
         lines.append(_table_rows(name, runs, f"({label}) "))
     return "\n".join(lines)

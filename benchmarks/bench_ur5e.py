@@ -26,7 +26,6 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 

@@ -134,9 +134,9 @@ def task_scales(
         h = np.asarray(region.half_extent, dtype=float)
         lows.append(c - h)
         highs.append(c + h)
-    extent = float(np.max(np.max(highs, axis=0) - np.min(lows, axis=0)))
     sizes = [regions[n].inradius for n in names if n in regions]
+    extent = float(np.max(np.max(highs, axis=0) - np.min(lows, axis=0)))
+    if extent <= 0.0:  # a task that stays at one point: size it by its regions, or 1 m
+        extent = max(min(sizes, default=0.0), 1.0)
     feature = min(sizes) if sizes else EXPLORATION_FRACTION * extent
-    if extent <= 0.0:
-        extent = max(feature, 1.0)
     return TaskScales(extent=extent, feature=float(feature), samples=int(samples))
