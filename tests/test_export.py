@@ -96,24 +96,31 @@ def test_export_writes_the_executed_motion_with_units(reagent):
     assert doc["limit_check"]["passed"] and doc["replay_error_max_m"] < 1e-6
 
 
-def test_replaying_the_exported_joints_reproduces_the_executed_path(reagent):
+def _replayed_flange_path(task, csv: ExportedTrajectory) -> tuple[np.ndarray, np.ndarray]:
+    """The flange positions (T, 3) and rotation matrices (T, 3, 3) of a fresh model of ``task``'s scene set to
+    the CSV's joints (``mj_kinematics``): the replay, from the files alone."""
     import mujoco
 
     from pibb_tl.envs.scene import build_model
 
-    task, _, folder, report, info = reagent
-    csv = read_export_csv(folder / "out" / CSV_NAME)
     model = build_model(task)
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "attachment_site")
     qadr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINT_NAMES]
-    errors, rot = [], []
-    for q, quat in zip(csv.positions, csv.ee_quaternions):
+    path, frames = [], []
+    for q in csv.positions:
         data.qpos[qadr] = q
         mujoco.mj_kinematics(model, data)
-        errors.append(data.site_xpos[site].copy())
-        rot.append(np.abs(data.site_xmat[site].reshape(3, 3) - _quat_to_matrix(*quat)).max())
-    replayed = np.array(errors)
+        path.append(data.site_xpos[site].copy())
+        frames.append(data.site_xmat[site].reshape(3, 3).copy())
+    return np.array(path), np.array(frames)
+
+
+def test_replaying_the_exported_joints_reproduces_the_executed_path(reagent):
+    task, _, folder, report, info = reagent
+    csv = read_export_csv(folder / "out" / CSV_NAME)
+    replayed, frames = _replayed_flange_path(task, csv)
+    rot = [np.abs(m - _quat_to_matrix(*quat)).max() for m, quat in zip(frames, csv.ee_quaternions)]
     executed = report.info["export_ee_positions"]  # the flange path the simulated arm took, as tracked
     assert np.linalg.norm(replayed - executed, axis=1).max() < 1e-3  # the issue's 1 mm
     steps = len(info["episode"].ee_positions)
@@ -121,6 +128,29 @@ def test_replaying_the_exported_joints_reproduces_the_executed_path(reagent):
     assert np.linalg.norm(csv.ee_positions - executed, axis=1).max() < 1e-9
     assert max(rot) < 1e-9
     assert np.allclose(np.linalg.norm(csv.ee_quaternions, axis=1), 1.0) and (csv.ee_quaternions[:, 0] >= 0).all()
+
+
+#: A learned ur5e-reagent result: the theta.npy of ``pibb-tl train ur5e-reagent --out DIR`` (seed 0, the
+#: defaults, commit f1c0960; satisfied, bottle B placed, route B-G). A file, so the test does not depend on
+#: the training reproducing it on this CPU.
+LEARNED_REAGENT_THETA = ROOT / "tests" / "data" / "ur5e-reagent-learned-theta.npy"
+
+
+def test_a_learned_reagent_result_exports_within_the_limits_and_replays_to_1_mm(tmp_path: Path):
+    """The issue's must-show: ``pibb-tl export ur5e-reagent --theta`` on a learned theta, as a user runs it."""
+    out = tmp_path / "export"
+    code = main(["export", "ur5e-reagent", "--theta", str(LEARNED_REAGENT_THETA), "--out", str(out)])
+    assert code == 0
+    doc = json.loads((out / JSON_NAME).read_text())
+    assert doc["limit_check"]["passed"] and not doc["limit_check"]["problems"]
+    assert doc.get("retimed") is None and not doc.get("forced")  # as learned, not slowed down or forced
+    assert doc["satisfied"] and doc["solved"] and doc["grasped"] == "B" and doc["placed"] is True
+    speeds = np.abs(np.array(doc["qd"])).max(axis=0)
+    assert (speeds <= UR5E_LIMITS.velocity + 1e-12).all()  # the check's verdict, against the published figure
+    csv = read_export_csv(out / CSV_NAME)
+    replayed, _ = _replayed_flange_path(pibb_tl.load_task("ur5e-reagent"), csv)
+    assert np.linalg.norm(replayed - csv.ee_positions, axis=1).max() < 1e-3
+    assert np.abs(csv.velocities[-1]).max() < 0.01  # it ends at rest (the settling tail)
 
 
 def test_exported_pose_is_the_controllers_forward_kinematics(reagent):
