@@ -227,6 +227,12 @@ def load_theta(path: Path, n_params: int) -> np.ndarray:
     """
     if not path.is_file():
         raise BadInput(f"--theta {path}: no such file")
+    with open(path, "rb") as f:
+        head = f.read(len(_NPY_MAGIC))
+    if head != _NPY_MAGIC and not head.startswith(_ZIP_MAGIC):
+        # np.load takes any other file for a pickle and says so, which misleads: it is text, or junk.
+        raise BadInput(f"--theta {path}: not a NumPy .npy file (it starts with {head!r}); pass the theta.npy "
+                       "written by train, or numpy.save of the parameter vector")
     try:
         theta = np.load(path, allow_pickle=False)
     except Exception as exc:  # numpy raises several types for a bad file
@@ -244,6 +250,11 @@ def load_theta(path: Path, n_params: int) -> np.ndarray:
     if not np.all(np.isfinite(theta)):
         raise BadInput(f"--theta {path}: contains NaN or inf")
     return theta
+
+
+#: The first bytes of a ``.npy`` file (format 1.0 and later) and of an ``.npz`` (zip) archive.
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = b"PK\x03\x04"
 
 
 def video_target(path: Path) -> Path:

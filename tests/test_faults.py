@@ -519,11 +519,13 @@ def test_theta_that_is_not_a_npy_array(tmp_path, capsys):
     text.write_text("0 0 0\n")
     strings = tmp_path / "strings.npy"
     np.save(strings, np.array(["a"] * 20))
+    said = {}
     for path in (out / "checkpoints" / "restart-0.npz", text, strings):
         capsys.readouterr()
         assert main(["eval", "case1", "--theta", str(path)]) == EXIT_BAD_INPUT
-        one_line_error(capsys, "--theta")
+        said[path.name] = one_line_error(capsys, "--theta")
         CASES["bad --theta"] += 1
+    assert "not a NumPy .npy file" in said["theta.txt"] and "pickle" not in said["theta.txt"]
 
 
 def test_eval_prints_standard_json(theta_file, capsys, monkeypatch):
