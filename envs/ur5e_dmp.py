@@ -86,7 +86,7 @@ from typing import Any, Unpack
 import mujoco
 import numpy as np
 
-from pibb_tl._task_checks import ur5e_problems
+from pibb_tl._task_checks import ERR_WINDOW_WITH_OBJECTS, ur5e_problems
 from . import grasp
 from .base import DMPEnvBase, EnvOptions, TaskLike
 from .tracker import CartesianTracker
@@ -137,6 +137,8 @@ class UR5eDMPEnv(DMPEnvBase):
                                  task_.regions, task_.obstacles)
         if problems:
             raise TaskFileError(task_.source, *problems[0])
+        if task_.objects and task_.formula.timed:
+            raise TaskFileError(task_.source, "formula", ERR_WINDOW_WITH_OBJECTS)
         self.model: mujoco.MjModel = build_model(task_)
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         # Arm clearances are measured exactly up to twice the task's feature

@@ -12,7 +12,8 @@ task files"):
 * region names that a formula can actually use (:func:`referenceable`);
 * for a UR5e task, the control period against the physics step and the reach
   of the start, the goal, the regions and the plane
-  (:mod:`pibb_tl.envs.reach`, imported only for such a task).
+  (:mod:`pibb_tl.envs.reach`, imported only for such a task);
+* no time window in a task with objects (:data:`ERR_WINDOW_WITH_OBJECTS`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_SAMPLES",
+    "ERR_WINDOW_WITH_OBJECTS",
     "MAX_BASIS",
     "MAX_DESCRIPTION",
     "MAX_FILE_BYTES",
@@ -72,6 +74,15 @@ MAX_SAMPLES = 10_000
 MAX_MEMORY = 2 * 2**30
 #: PI^BB's samples per update when ``[pibb] samples`` is not set (SPEC section 6).
 DEFAULT_SAMPLES = 20
+#: A time window in a task with bottles and a rack. The grasp and place
+#: primitives stop the path's clock (the formula is evaluated on the DMP's
+#: samples, pibb_tl.envs.grasp), so "within 3 s" would count the DMP's seconds,
+#: not the executed motion's, and a satisfied result would not mean what it says.
+ERR_WINDOW_WITH_OBJECTS = (
+    "has a time window, which a task with [objects] cannot keep as written: during the grasp and place "
+    "primitives the path's clock stops (1.3 s each), so the window would count the DMP's seconds, not the "
+    "executed motion's; remove the window, or the [objects] table"
+)
 
 # The formula contexts a region name must read as that region in.
 _CONTEXTS = ("{n}", "F {n}", "G !{n}", "{n} U {n}", "{n} & !{n}", "dist({n}) < 1")

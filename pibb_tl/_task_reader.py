@@ -262,6 +262,9 @@ class TaskReader:
             if problems:
                 raise self.fail(*problems[0])
 
+        objects = self.objects(data.get("objects"), robot, dimension, regions, obstacles)
+        if objects and parsed.timed:
+            raise self.fail("formula", checks.ERR_WINDOW_WITH_OBJECTS)
         explicit = frozenset(
             f"{section}.{key}" for section, table in (("dmp", dmp), ("smoothing", smoothing), ("cost", cost))
             for key in table if f"{section}.{key}" in schema.METHOD_KEYS
@@ -274,7 +277,7 @@ class TaskReader:
             n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
             amplitude=amplitude, init=init, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
             path_weight=path_weight, goal_weight=goal_weight, pibb=pibb, description=description, source=self.source,
-            explicit=explicit, objects=self.objects(data.get("objects"), robot, dimension, regions, obstacles),
+            explicit=explicit, objects=objects,
         )
 
     def objects(self, value: Any, robot: str, dimension: int, regions: Mapping[str, Region],

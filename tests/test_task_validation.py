@@ -378,3 +378,27 @@ def test_ur5e_env_checks_a_task_built_without_the_loader(change, key):
     with pytest.raises(TaskFileError) as info:
         UR5eDMPEnv(task)
     assert info.value.key == key
+
+
+def test_a_time_window_in_a_task_with_objects_is_refused(tmp_path):
+    """The primitives stop the path's clock, so a window there would not be in the motion's seconds."""
+    from importlib import resources
+
+    from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
+
+    reagent = resources.files("pibb_tl.tasks").joinpath("ur5e-reagent.toml").read_text()
+    timed = reagent.replace('& F G &', '& F[0,3] G &')
+    assert timed != reagent
+    path = tmp_path / "reagent-timed.toml"
+    path.write_text(timed)
+    with pytest.raises(TaskFileError) as info:
+        load_task(path)
+    assert info.value.key == "formula" and checks.ERR_WINDOW_WITH_OBJECTS in str(info.value)
+    # the same window without objects (the arm alone: no primitive, the clock never stops) loads
+    (tmp_path / "arm-timed.toml").write_text(edit(UR5E, "", "formula", '"F[0,3] A & G !O"'))
+    assert load_task(tmp_path / "arm-timed.toml").formula.timed
+    # and the environment refuses a Task built without the loader
+    task = dataclasses.replace(load_task("ur5e-reagent"), formula_text="(F A @1 | F B @2) & F[0,3] G & G !O")
+    with pytest.raises(TaskFileError) as info:
+        UR5eDMPEnv(task)
+    assert info.value.key == "formula"
