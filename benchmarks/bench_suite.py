@@ -8,7 +8,9 @@
 were written; ``benchmarks/suite/heldout/`` was written by someone else at the
 same time and only run once the defaults were fixed; ``heldout2/`` was written
 later, after a change made in view of ``heldout``'s first results (the extra
-restarts), and only run after it (docs/benchmarks.md tells the story). Every suite file holds
+restarts), and only run after it; ``heldout3/`` (time windows in every
+formula) was written by someone who had not seen the defaults' tuning or any
+results, once the windows existed (docs/benchmarks.md tells the story). Every suite file holds
 geometry, formula and timing only (no ``[pibb]``, ``[smoothing]``, ``[cost]``
 or ``[dmp]``), and comes with a hand-drawn satisfying path
 (``NAME.path.csv``: ``t, x, y[, z]`` waypoints, linearly interpolated).
@@ -94,7 +96,9 @@ if len(found) > 1:
     Y, regions = info["trajectory"], task.regions
     if hasattr(task, "with_clearances"):
         Y, regions = task.with_clearances(Y, info.get("clearances"))
-    preferred = bool(found[0].formula.robustness(Y, regions=regions) > 0)
+    # a window needs the sampling period (a baseline without windows takes no dt)
+    timing = {"dt": task.dt} if getattr(found[0].formula, "timed", False) else {}
+    preferred = bool(found[0].formula.robustness(Y, regions=regions, **timing) > 0)
 print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
                   "robustness": float(result.robustness), "route": result.route, "wall_s": wall,
                   "contacts": int(info.get("contacts", 0)), "tracking_error_max": float(info.get("tracking_error_max", 0.0))}))
