@@ -110,8 +110,15 @@ def _run(code: Path, task: str, seed: int) -> dict:
     proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT)], capture_output=True,
                           text=True, env=env, cwd=str(code))
     if proc.returncode != 0:
-        return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+        run = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
+    else:
+        run = json.loads(proc.stdout.strip().splitlines()[-1])
+    # a part prints its table only once every run is done, and one run can take many minutes: say each
+    # one as it ends (stderr, so the tables on stdout stay clean)
+    verdict = run.get("error") or (f"satisfied={run['satisfied']} robustness {run['robustness']:+.4f} "
+                                   f"{run['wall_s']:.1f} s")
+    print(f"  {Path(task).stem} seed {seed} ({code.name}): {verdict}", file=sys.stderr, flush=True)
+    return run
 
 
 def prove_feasible(path: Path) -> dict:
