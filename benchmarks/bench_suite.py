@@ -2,7 +2,7 @@
 """The task suite: tasks nobody tuned, trained with the defaults of `pibb-tl train`.
 
     python benchmarks/bench_suite.py [--seeds 5] [--part tune|heldout|builtins|all]
-                                     [--baseline REV] [--jobs 2]
+                                     [--baseline REV] [--jobs 2] [--run-timeout SECONDS]
 
 ``benchmarks/suite/tune/`` is the set the defaults were judged on while they
 were written; ``benchmarks/suite/heldout/`` was written by someone else at the
@@ -105,11 +105,17 @@ print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
 """
 
 
-def _run(code: Path, task: str, seed: int) -> dict:
+def _run(code: Path, task: str, seed: int, timeout: float | None = None) -> dict:
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=str(code))
-    proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT)], capture_output=True,
-                          text=True, env=env, cwd=str(code))
-    if proc.returncode != 0:
+    try:
+        proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT)],
+                              capture_output=True, text=True, env=env, cwd=str(code), timeout=timeout)
+    except subprocess.TimeoutExpired:
+        # an unsatisfied run may go through every restart (many minutes on the UR5e): a row, not a hang
+        proc = None
+    if proc is None:
+        run = {"error": f"stopped after --run-timeout {timeout:g} s"}
+    elif proc.returncode != 0:
         run = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
     else:
         run = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -154,7 +160,7 @@ def _header(first: str) -> str:
             "max contacts | errors |\n|---|---|---|---|---|---|---|")
 
 
-def run_suite(part: str, seeds: int, jobs: int) -> tuple[str, list[dict]]:
+def run_suite(part: str, seeds: int, jobs: int, timeout: float | None = None) -> tuple[str, list[dict]]:
     files = sorted((SUITE / part).glob("*.toml"))
     lines = [f"### {part} set ({len(files)} tasks, {seeds} seeds each)", "",
              "| task | feasibility (fitted hand-drawn path) |", "|---|---|"]
@@ -165,7 +171,7 @@ def run_suite(part: str, seeds: int, jobs: int) -> tuple[str, list[dict]]:
     lines += ["", _header("task")]
     jobs_list = [(f, s) for f in files for s in range(seeds)]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        results = list(pool.map(lambda fs: _run(ROOT, str(fs[0]), fs[1]), jobs_list))
+        results = list(pool.map(lambda fs: _run(ROOT, str(fs[0]), fs[1], timeout), jobs_list))
     all_runs: list[dict] = []
     for i, f in enumerate(files):
         runs = results[i * seeds:(i + 1) * seeds]
@@ -183,7 +189,7 @@ def _totals(runs: list[dict]) -> str:
             f"**{sum(r['preferred'] for r in prefs)}/{n_pref}** | | | | |")
 
 
-def run_builtins(seeds: int, baseline: str, jobs: int) -> str:
+def run_builtins(seeds: int, baseline: str, jobs: int, timeout: float | None = None) -> str:
     from pibb_tl.task import builtin_tasks
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -197,7 +203,7 @@ def run_builtins(seeds: int, baseline: str, jobs: int) -> str:
                 for code, label in ((base, f"before ({baseline})"), (ROOT, "after")):
                     jobs_list += [(name, label, code, s) for s in range(n)]
             with ThreadPoolExecutor(max_workers=jobs) as pool:
-                results = list(pool.map(lambda j: _run(j[2], j[0], j[3]), jobs_list))
+                results = list(pool.map(lambda j: _run(j[2], j[0], j[3], timeout), jobs_list))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], capture_output=True)
     grouped: dict[tuple[str, str], list[dict]] = {}
@@ -219,6 +225,8 @@ def main() -> None:
     parser.add_argument("--baseline", default="1bc8b35", help="git revision of the 'before' code (builtins)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (processes)")
     parser.add_argument("--json", type=Path, default=None, help="also write every run as JSON here")
+    parser.add_argument("--run-timeout", type=float, default=None, metavar="SECONDS",
+                        help="stop a run after this long and count it as an error row (default: no limit)")
     parser.add_argument("--doc", type=Path, default=None,
                         help="also write the tables as the suite section of this markdown file "
                         "(docs/benchmarks.md), replacing the section there")
@@ -229,9 +237,9 @@ def main() -> None:
     dump, texts = {}, [head]
     for part in parts:
         if part == "builtins":
-            text = run_builtins(args.builtin_seeds, args.baseline, args.jobs)
+            text = run_builtins(args.builtin_seeds, args.baseline, args.jobs, args.run_timeout)
         else:
-            text, dump[part] = run_suite(part, args.seeds, args.jobs)
+            text, dump[part] = run_suite(part, args.seeds, args.jobs, args.run_timeout)
         text = text.replace("\n\n", f"\n\n{head}\n", 1)  # each part says how it was run
         print(text + "\n", flush=True)
         texts.append(text + "\n")
