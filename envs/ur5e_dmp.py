@@ -86,7 +86,7 @@ from typing import Any, Unpack
 import mujoco
 import numpy as np
 
-from pibb_tl._task_checks import ERR_WINDOW_WITH_OBJECTS, ur5e_problems
+from pibb_tl._task_checks import objects_problems, ur5e_problems
 from . import grasp
 from .base import DMPEnvBase, EnvOptions, TaskLike
 from .tracker import CartesianTracker
@@ -132,13 +132,12 @@ class UR5eDMPEnv(DMPEnvBase):
 
         task_ = self.task
         # The loader's checks, again for a Task built without it: the plane is
-        # above the table, dt a multiple of the physics step, the points reachable.
+        # above the table, dt a multiple of the physics step, the points reachable,
+        # no time window with objects.
         problems = ur5e_problems(task_.dimension, task_.start, task_.goal, task_.plane_height, task_.dt,
-                                 task_.regions, task_.obstacles)
+                                 task_.regions, task_.obstacles) + objects_problems(task_.objects, task_.formula)
         if problems:
             raise TaskFileError(task_.source, *problems[0])
-        if task_.objects and task_.formula.timed:
-            raise TaskFileError(task_.source, "formula", ERR_WINDOW_WITH_OBJECTS)
         self.model: mujoco.MjModel = build_model(task_)
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         # Arm clearances are measured exactly up to twice the task's feature

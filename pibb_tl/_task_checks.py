@@ -13,7 +13,7 @@ task files"):
 * for a UR5e task, the control period against the physics step and the reach
   of the start, the goal, the regions and the plane
   (:mod:`pibb_tl.envs.reach`, imported only for such a task);
-* no time window in a task with objects (:data:`ERR_WINDOW_WITH_OBJECTS`).
+* no time window in a task with objects (:func:`objects_problems`).
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ __all__ = [
     "MAX_WEIGHT",
     "Unreadable",
     "memory_estimate",
+    "objects_problems",
     "parse_toml",
     "read_text",
     "referenceable",
@@ -284,3 +285,25 @@ def ur5e_problems(
             problems.append((key, f"the UR5e cannot reach ({shown}) m (world frame) with the tool pointing down: "
                              f"the closest IK solution {how} stays {miss:.3f} m away"))
     return problems
+
+
+def objects_problems(objects: Mapping[str, Any], formula: Any) -> list[tuple[str, str]]:
+    """The ``(key, message)`` problems of a task's objects with its formula.
+
+    A time window in a task with objects is one (:data:`ERR_WINDOW_WITH_OBJECTS`).
+    The task loader and :class:`~pibb_tl.envs.ur5e_dmp.UR5eDMPEnv` (for a task
+    built without the loader) both ask, as for :func:`ur5e_problems`.
+
+    Parameters
+    ----------
+    objects : mapping
+        The task's ``[objects]`` (empty: none).
+    formula : pibb_tl.logic.Formula
+        The task's parsed formula.
+
+    Returns
+    -------
+    list of (str, str)
+        Empty when there is no problem.
+    """
+    return [("formula", ERR_WINDOW_WITH_OBJECTS)] if objects and formula.timed else []

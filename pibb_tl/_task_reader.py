@@ -263,8 +263,9 @@ class TaskReader:
                 raise self.fail(*problems[0])
 
         objects = self.objects(data.get("objects"), robot, dimension, regions, obstacles)
-        if objects and parsed.timed:
-            raise self.fail("formula", checks.ERR_WINDOW_WITH_OBJECTS)
+        problems = checks.objects_problems(objects, parsed)
+        if problems:
+            raise self.fail(*problems[0])
         explicit = frozenset(
             f"{section}.{key}" for section, table in (("dmp", dmp), ("smoothing", smoothing), ("cost", cost))
             for key in table if f"{section}.{key}" in schema.METHOD_KEYS
