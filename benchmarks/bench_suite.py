@@ -112,13 +112,12 @@ def _run(code: Path, task: str, seed: int, timeout: float | None = None) -> dict
                               capture_output=True, text=True, env=env, cwd=str(code), timeout=timeout)
     except subprocess.TimeoutExpired:
         # an unsatisfied run may go through every restart (many minutes on the UR5e): a row, not a hang
-        proc = None
-    if proc is None:
         run = {"error": f"stopped after --run-timeout {timeout:g} s"}
-    elif proc.returncode != 0:
-        run = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
     else:
-        run = json.loads(proc.stdout.strip().splitlines()[-1])
+        if proc.returncode != 0:
+            run = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
+        else:
+            run = json.loads(proc.stdout.strip().splitlines()[-1])
     # a part prints its table only once every run is done, and one run can take many minutes: say each
     # one as it ends (stderr, so the tables on stdout stay clean)
     verdict = run.get("error") or (f"satisfied={run['satisfied']} robustness {run['robustness']:+.4f} "
