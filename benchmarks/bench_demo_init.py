@@ -57,7 +57,7 @@ def rollouts_to_satisfaction(result) -> int:
 
 def rough_demo(task, path: Path, noise: float, seed: int, out: Path) -> tuple[Path, bool]:
     """Write the rough copy of the hand-drawn path; also whether its fit satisfies the task."""
-    from pibb_tl.demo import read_demo, write_demo
+    from pibb_tl.task import read_demo, write_demo
 
     demo = read_demo(path, task.dimension)
     Y = demo.positions.copy()
@@ -72,7 +72,7 @@ def one(job: tuple[str, int, float]) -> dict:
     """The three runs of one task and seed."""
     toml, seed, noise = job
     import pibb_tl
-    from pibb_tl.demo import with_demo
+    from pibb_tl.task import with_demo
     from pibb_tl.training import evaluate, train
 
     task = pibb_tl.load_task(toml)

@@ -51,7 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pibb_tl.logic import DEFAULT_RHO_MAX, parse
+from pibb_tl.logic.robustness import DEFAULT_RHO_MAX
+from pibb_tl.logic.parser import parse
 from pibb_tl.regions import Sphere
 
 RHO_MAX = DEFAULT_RHO_MAX
@@ -259,7 +260,7 @@ def _pibb_case1(k: float, seed: int, max_updates: int = 200) -> tuple[int | None
     (SPEC's convergence), and the wall time to the latter (or to the budget).
     """
     from pibb_tl.dmp import DMP
-    from pibb_tl.pibb import PIBB
+    from pibb_tl.optim import PIBB
 
     t0 = time.perf_counter()
     dmp = DMP(start=(0.0, 0.0), goal=(1.0, 1.0), duration=1.0, dt=0.01)

@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 import pibb_tl
-from pibb_tl.pibb import PIBB
+from pibb_tl.optim import PIBB
 from pibb_tl.training import first_satisfied_update, make_cost_function, paper_task, settings_for
 
 PAPER_CASE1_SECONDS = 6.94

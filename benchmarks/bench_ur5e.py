@@ -25,7 +25,7 @@ Rows:
   with each tracker;
 * with ``--train``: wall time of ``pibb_tl.train`` with the defaults of
   ``pibb-tl train`` (target at most 60 s on 2 cores);
-* the closed-form IK (``pibb_tl.envs.analytic_ik.AnalyticIK.plan_batch``)
+* the closed-form IK (``pibb_tl.envs.arm.AnalyticIK.plan_batch``)
   against today's damped least squares (``ArmIK.plan_batch``, the tracker's)
   on one update's 20 paths of the task (for the reagent task round the via-B
   way), the paths of each length in one batch as the tracker plans them
@@ -242,11 +242,11 @@ BASELINE_TASK = str(ROOT / "benchmarks" / "suite" / "heldout2" / "ur5e-plane-sid
 
 
 def baseline_tracker(rev: str) -> type:
-    """The ``CartesianTracker`` class of git revision ``rev`` (its envs/tracker.py, loaded from git)."""
-    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:envs/tracker.py"],
+    """The ``CartesianTracker`` class of git revision ``rev`` (its envs/arm/_tracker.py, loaded from git)."""
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:envs/arm/_tracker.py"],
                          check=True, capture_output=True, text=True).stdout
     module = types.ModuleType(f"baseline_tracker_{rev}")
-    exec(compile(src, f"{rev}:envs/tracker.py", "exec"), module.__dict__)
+    exec(compile(src, f"{rev}:envs/arm/_tracker.py", "exec"), module.__dict__)
     old = module.CartesianTracker
 
     class Baseline(old):  # the current env's call signature, without extra actuators
@@ -327,7 +327,7 @@ def bench_analytic_ik(task: str, samples: int = 20) -> list[tuple[str, str, str]
     scheduled as the env runs it (grasp and place primitives included); the
     paths of each length are planned in one batch, as the tracker does.
     """
-    from pibb_tl.envs.analytic_ik import AnalyticIK
+    from pibb_tl.envs.arm import AnalyticIK
 
     env = UR5eDMPEnv(task=task)
     env.reset(seed=0)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from .record import RecordEpisodeVideo
+from pibb_tl.envs.record import RecordEpisodeVideo
 
 __all__ = ["POINT_ENV_ID", "UR5E_ENV_ID", "RecordEpisodeVideo", "env_id_for"]
 

@@ -67,7 +67,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pibb_tl import _validate
+from pibb_tl import validate as _validate
 from pibb_tl.errors import PibbTlError
 from pibb_tl.task import Task, load_task
 
@@ -129,7 +129,7 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
     ------
     ValueError
         An unknown ``render_mode``.
-    pibb_tl._validate.InvalidValue
+    pibb_tl.validate.InvalidValue
         A value of the wrong type or out of its range (a ``ValueError``,
         like every :class:`~pibb_tl.errors.PibbTlError`).
     pibb_tl.errors.PibbTlError

@@ -89,8 +89,8 @@ from dm_env import specs
 from pibb_tl import palette
 from pibb_tl.errors import PibbTlError
 
-from . import UR5E_ENV_ID, env_id_for
-from .base import DMPEnvBase, TaskLike
+from pibb_tl.envs import UR5E_ENV_ID, env_id_for
+from pibb_tl.envs.base import DMPEnvBase, TaskLike
 
 __all__ = ["FLAT_OBSERVATION_KEY", "DMPEnvironment", "DMPTask", "load"]
 
@@ -117,7 +117,7 @@ def _groups(names: tuple[str, ...]) -> list[tuple[str, slice]]:
 
 def _point_model(task) -> mujoco.MjModel:
     """A point task's scene: its geoms, a mocap sphere ``point``, a light, the top-down ``task_cam``."""
-    from .task_geoms import add_task_geoms, as_region
+    from pibb_tl.envs.task_geoms import add_task_geoms, as_region
 
     spec = mujoco.MjSpec()
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960

@@ -18,8 +18,8 @@ from typing import Any, Unpack
 
 import numpy as np
 
-from pibb_tl import _validate, palette
-from .base import DMPEnvBase, EnvOptions, TaskLike
+from pibb_tl import validate as _validate, palette
+from pibb_tl.envs.base import DMPEnvBase, EnvOptions, TaskLike
 
 __all__ = ["PointDMPEnv"]
 

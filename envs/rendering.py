@@ -53,7 +53,7 @@ import numpy as np  # noqa: E402
 from pibb_tl import palette  # noqa: E402
 from pibb_tl.errors import PibbTlError  # noqa: E402
 
-from .task_geoms import OBSTACLE_PREFIX, REGION_PREFIX, START_MARKER  # noqa: E402
+from pibb_tl.envs.task_geoms import OBSTACLE_PREFIX, REGION_PREFIX, START_MARKER  # noqa: E402
 
 __all__ = [
     "DEFAULT_CAMERA",

@@ -37,8 +37,8 @@ import numpy as np
 from pibb_tl.errors import PibbTlError
 from pibb_tl.regions import Region
 
-from . import grasp
-from .task_geoms import (
+from pibb_tl.envs import grasp
+from pibb_tl.envs.task_geoms import (
     COLUMN_PREFIX,
     FOOTPRINT_PREFIX,
     HUMAN_WORKSPACE,

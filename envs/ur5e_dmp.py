@@ -4,7 +4,7 @@ One step = one episode (the contract of :mod:`pibb_tl.envs.base`): the DMP
 trajectory of the action ``theta`` is the end-effector plan; for a planar task
 (dimension 2) its x-y points are lifted to the plane ``z = task.plane_height``
 (world metres: the robot base is at the origin, the table top at z = 0), for a
-3-D task they are used as they are. A :class:`~pibb_tl.envs.tracker.CartesianTracker`
+3-D task they are used as they are. A :class:`~pibb_tl.envs.arm.CartesianTracker`
 executes the plan on the UR5e in MuJoCo at the task's control rate (``task.dt``;
 ``task.dt / model.opt.timestep`` physics steps per control step), orientation
 held pointing down. The formula is evaluated on the **achieved** motion:
@@ -143,11 +143,11 @@ from typing import Any, Unpack
 import mujoco
 import numpy as np
 
-from pibb_tl._task_checks import objects_problems, ur5e_problems
-from . import grasp
-from .base import DMPEnvBase, EnvOptions, TaskLike
-from .clearance import ArmObstacles
-from .tracker import CartesianTracker
+from pibb_tl.task import objects_problems, ur5e_problems
+from pibb_tl.envs import grasp
+from pibb_tl.envs.base import DMPEnvBase, EnvOptions, TaskLike
+from pibb_tl.envs.arm import ArmObstacles
+from pibb_tl.envs.arm import CartesianTracker
 from pibb_tl.task import TaskFileError
 
 __all__ = ["FIDELITIES", "JOINT_SPEED_LIMIT", "NTHREAD_ENV", "SPEED_BAND", "TRACKING_ERROR_BOUND", "UR5eDMPEnv",
@@ -179,12 +179,12 @@ def physics_threads(nthread: int | None = None) -> int | None:
 
     Raises
     ------
-    pibb_tl._validate.InvalidValue
+    pibb_tl.validate.InvalidValue
         A count (given or in the variable) that is not an integer >= 1.
     """
     import os
 
-    from pibb_tl import _validate
+    from pibb_tl import validate as _validate
 
     if nthread is None:
         text = os.environ.get(NTHREAD_ENV, "").strip()
@@ -253,10 +253,10 @@ class UR5eDMPEnv(DMPEnvBase):
         self._init_kwargs = {"render_preset": render_preset, "camera": camera, "tracker_kwargs": tracker_kwargs,
                              "fidelity": fidelity, "nthread": self.nthread, **options}
         if self.render_mode == "human":
-            from .viewer import require_display
+            from pibb_tl.envs.viewer import require_display
 
             require_display()  # one line now, not MuJoCo's exit() at the first frame
-        from .scene import build_model
+        from pibb_tl.envs.scene import build_model
 
         task_ = self.task
         # The loader's checks, again for a Task built without it: the plane is
@@ -309,7 +309,7 @@ class UR5eDMPEnv(DMPEnvBase):
 
     def _ensure_renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
-            from .rendering import make_renderer
+            from pibb_tl.envs.rendering import make_renderer
 
             self._renderer = make_renderer(self.model, self.width, self.height, preset=self.render_preset)
         return self._renderer
@@ -345,7 +345,7 @@ class UR5eDMPEnv(DMPEnvBase):
             wanted = set(int(t) for t in self.frame_steps(len(targets)))
             sid = self.tracker.site_id
             trail: list[np.ndarray] = []
-            from .rendering import render_frame
+            from pibb_tl.envs.rendering import render_frame
 
             def callback(t: int, data: mujoco.MjData) -> None:
                 trail.append(data.site_xpos[sid].copy())
@@ -521,7 +521,7 @@ class UR5eDMPEnv(DMPEnvBase):
 
     def _ensure_viewer(self):
         if self._viewer is None:
-            from .viewer import HumanViewer
+            from pibb_tl.envs.viewer import HumanViewer
 
             self._viewer = HumanViewer(self.model, self.data)
         return self._viewer
@@ -530,7 +530,7 @@ class UR5eDMPEnv(DMPEnvBase):
         self._ensure_viewer().show()
 
     def _render_current(self) -> np.ndarray:
-        from .rendering import render_frame
+        from pibb_tl.envs.rendering import render_frame
 
         renderer = self._ensure_renderer()
         trail = self._trail[0] if self._trail else None

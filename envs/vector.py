@@ -46,7 +46,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .base import DMPEnvBase
+from pibb_tl.envs.base import DMPEnvBase
 
 __all__ = ["DMPVectorEnv", "point_vector_env", "ur5e_vector_env"]
 
@@ -183,7 +183,7 @@ def _make(cls: type[DMPEnvBase], num_envs: int, autoreset_mode: AutoresetMode | 
 def point_vector_env(num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                      **kwargs: Any) -> DMPVectorEnv:
     """The ``vector_entry_point`` of ``pibb_tl/PointDMP-v0``: ``kwargs`` are :class:`PointDMPEnv`'s."""
-    from .point_dmp import PointDMPEnv
+    from pibb_tl.envs.point_dmp import PointDMPEnv
 
     return _make(PointDMPEnv, num_envs, autoreset_mode, kwargs)
 
@@ -191,6 +191,6 @@ def point_vector_env(num_envs: int = 1, autoreset_mode: AutoresetMode | str = Au
 def ur5e_vector_env(num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                     **kwargs: Any) -> DMPVectorEnv:
     """The ``vector_entry_point`` of ``pibb_tl/UR5eDMP-v0``: ``kwargs`` are :class:`UR5eDMPEnv`'s."""
-    from .ur5e_dmp import UR5eDMPEnv
+    from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
 
     return _make(UR5eDMPEnv, num_envs, autoreset_mode, kwargs)

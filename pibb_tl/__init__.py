@@ -24,8 +24,10 @@ if _sys.platform.startswith("linux"):
 from pibb_tl import regions  # noqa: E402
 from pibb_tl.errors import PibbTlError  # noqa: E402
 from pibb_tl.dmp import DMP, DMPRollout, ImmobileDimensionWarning  # noqa: E402
-from pibb_tl.logic import DEFAULT_K1, DEFAULT_K2, Formula, FormulaSyntaxError, parse  # noqa: E402
-from pibb_tl.pibb import PIBB, PIBBConfig, PIBBResult, boundcovar  # noqa: E402
+from pibb_tl.logic.robustness import DEFAULT_K1, DEFAULT_K2
+from pibb_tl.logic import Formula
+from pibb_tl.logic.parser import FormulaSyntaxError, parse  # noqa: E402
+from pibb_tl.optim import PIBB, PIBBConfig, PIBBResult, boundcovar  # noqa: E402
 from pibb_tl.regions import Box, Cylinder, Sphere  # noqa: E402
 from pibb_tl.task import Task, TaskFileError, builtin_tasks, load_task  # noqa: E402
 from pibb_tl.training import TrainResult, train  # noqa: E402

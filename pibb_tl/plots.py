@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pibb_tl import palette
-from pibb_tl._files import atomic_write
+from pibb_tl.files import atomic_write
 
 if TYPE_CHECKING:
     from pibb_tl.regions import Region
@@ -42,7 +42,7 @@ def _pyplot():
 
 
 def _save(fig, path: str | Path) -> Path:
-    # Atomically and through no link (pibb_tl._files.atomic_write), in the
+    # Atomically and through no link (pibb_tl.files.atomic_write), in the
     # format the suffix names (PNG without one).
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -29,7 +29,7 @@ def episode_frames(task: Task | str, theta: np.ndarray, **env_kwargs: Any) -> Ep
     import gymnasium as gym
 
     import pibb_tl.envs  # noqa: F401 - registers the environments
-    from pibb_tl.rollouts import env_id_for
+    from pibb_tl.envs import env_id_for
 
     task = load_task(task)
     env = gym.make(env_id_for(task), task=task, render_mode="rgb_array_list", **env_kwargs)

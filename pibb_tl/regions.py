@@ -31,7 +31,7 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-from pibb_tl import _validate
+from pibb_tl import validate as _validate
 from pibb_tl.errors import PibbTlError
 
 __all__ = ["Region", "RegionFieldError", "Sphere", "Box", "Cylinder", "region_from_dict", "SHAPES"]

@@ -1,7 +1,7 @@
 """The run report: ``report.html`` beside ``result.json``, and the training log in the usual formats.
 
 :func:`write_report` (``pibb-tl train`` calls it after
-:func:`~pibb_tl.results.save_result`) writes into the run folder
+:func:`~pibb_tl.training.save_result`) writes into the run folder
 
 * ``report.html``: one page a person would rather look at than read: the
   verdict (satisfied / solved, robustness, route, budget), what binds and
@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pibb_tl import plots
-from pibb_tl._files import atomic_write, refuse_link
+from pibb_tl.files import atomic_write, refuse_link
 
 __all__ = ["LOG_NAME", "PATHS_NAME", "REPORT_NAME", "tensorboard_writer", "write_report", "write_training_log"]
 
@@ -151,7 +151,7 @@ def write_report(result: Any, out: str | os.PathLike[str], *, video: str | os.Pa
     ----------
     result : pibb_tl.training.TrainResult
         What :func:`pibb_tl.training.train` returned; ``out`` already holds
-        what :func:`~pibb_tl.results.save_result` wrote.
+        what :func:`~pibb_tl.training.save_result` wrote.
     out : path
         The run folder.
     video : path, optional

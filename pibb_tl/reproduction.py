@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from pibb_tl import plots
-from pibb_tl._files import atomic_write
-from pibb_tl._run_figures import RunFigures
-from pibb_tl.baselines import conventional_cost, optimize_cmaes
-from pibb_tl.pibb import PIBB
+from pibb_tl.files import atomic_write
+from pibb_tl.training import RunFigures
+from pibb_tl.optim import conventional_cost, optimize_cmaes
+from pibb_tl.optim import PIBB
 from pibb_tl.task import Task, load_task
 from pibb_tl.training import make_cost_function, paper_task, regions_visited, settings_for, train
 
@@ -42,7 +42,7 @@ PAPER_SECONDS = {"case1 wTLTL": 6.94, "case1 conventional": 7.89,
 
 @dataclasses.dataclass
 class Run(RunFigures):
-    """One training run of one experiment (the figures of :class:`~pibb_tl._run_figures.RunFigures`, and these).
+    """One training run of one experiment (the figures of :class:`~pibb_tl.training.RunFigures`, and these).
 
     Attributes
     ----------

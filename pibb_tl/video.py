@@ -17,7 +17,7 @@ from os import PathLike
 
 import numpy as np
 
-from pibb_tl._files import atomic_path
+from pibb_tl.files import atomic_path
 
 __all__ = ["write"]
 
@@ -44,7 +44,7 @@ def write(frames: Iterable[np.ndarray], path: str | PathLike[str], fps: float = 
     path : str or os.PathLike
         The output file, ending in ``.mp4``; missing parent folders are
         created, an existing file is replaced atomically (the video is
-        encoded into a temporary beside it, :func:`pibb_tl._files.atomic_path`);
+        encoded into a temporary beside it, :func:`pibb_tl.files.atomic_path`);
         a symbolic link there is refused.
     fps : float, default 30
         Frames per second of the video.
@@ -59,7 +59,7 @@ def write(frames: Iterable[np.ndarray], path: str | PathLike[str], fps: float = 
     ValueError
         On no frames, a frame that is not (H, W, 3) uint8, frames of
         different sizes, a bad fps or a path not ending in ``.mp4``.
-    pibb_tl._files.OutputPathError
+    pibb_tl.files.OutputPathError
         A symbolic link at ``path``.
     """
     import imageio.v2 as imageio  # local: keeps `import pibb_tl` light

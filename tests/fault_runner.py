@@ -53,7 +53,7 @@ def main() -> int:
         elif kind == mode and events[kind] == n:
             os.kill(os.getpid(), signal.SIGKILL)
 
-    import pibb_tl.training as training
+    import pibb_tl.training._train as training
 
     make = training.make_cost_function
 

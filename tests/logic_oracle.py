@@ -24,11 +24,25 @@ import math
 
 import numpy as np
 
-from pibb_tl.logic import DEFAULT_RHO_MAX
+from pibb_tl.logic.robustness import DEFAULT_RHO_MAX
 from pibb_tl.logic.syntax import (
-    Always, And, Atom, Bottom, Compare, Coord, Eventually, Implies, Interval, Not, Or, Release, Then,
-    ThenDual, Top, Until,
+    Always,
+    And,
+    Atom,
+    Bottom,
+    Compare,
+    Coord,
+    Eventually,
+    Implies,
+    Not,
+    Or,
+    Release,
+    Then,
+    ThenDual,
+    Top,
+    Until,
 )
+from pibb_tl.logic import Interval
 
 
 def oracle_nnf(f, neg=False):

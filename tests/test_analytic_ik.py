@@ -1,4 +1,4 @@
-"""The closed-form IK of the UR5e (pibb_tl.envs.analytic_ik) against MuJoCo, ur-analytic-ik and ArmIK.
+"""The closed-form IK of the UR5e (pibb_tl.envs.arm) against MuJoCo, ur-analytic-ik and ArmIK.
 
 * **MuJoCo** (``mj_kinematics`` of the project's model): the DH forward
   kinematics agree to 1e-12; from the pose of a random configuration every
@@ -32,10 +32,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from pibb_tl.envs.analytic_ik import (MODEL_DH, UR5E_DH, AnalyticIK, _positions, dh_from_model, forward,
-                                      solutions)
+from pibb_tl.envs.arm import MODEL_DH, UR5E_DH, AnalyticIK, dh_from_model, forward, solutions
+from pibb_tl.envs.arm._analytic_ik import _positions
 from pibb_tl.envs.scene import build_model
-from pibb_tl.envs.tracker import ARM_JOINTS, DOWN, CartesianTracker
+from pibb_tl.envs.arm import ARM_JOINTS, DOWN, CartesianTracker
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Pose agreement of a solution (m, and rotation matrix entries).

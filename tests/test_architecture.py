@@ -1,139 +1,115 @@
-"""docs/ARCHITECTURE.md stays true: the import layers, one row per module, no private mujoco module.
+"""docs/ARCHITECTURE.md stays true: the import rules, the size rules, one row per module.
 
-The imports of every module of ``pibb_tl/`` and ``envs/`` are read with
-``ast`` (module-level and inside functions alike; ``if TYPE_CHECKING:`` blocks
-are annotations only and do not count). A module may import its own layer
-and the layers below it, never one above; the few exceptions are listed with
-their reason in ``UPWARD`` and in the docs.
+The rules themselves live in ``tests/import_rules.py``; each is run on the
+project and, so that a rule that can no longer fail is noticed, on a small
+tree that breaks it (an oracle for the checker).
 """
 
 from __future__ import annotations
 
 import ast
-import re
+import textwrap
 from pathlib import Path
 
 import pytest
 
+import import_rules as rules
+
 ROOT = Path(__file__).resolve().parent.parent
-
-#: The layers, lowest first (docs/ARCHITECTURE.md, "Who may import whom"): a
-#: module's layer is the first whose patterns match its dotted name.
-LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("foundations", (r"pibb_tl\.errors", r"pibb_tl\._validate", r"pibb_tl\._files", r"pibb_tl\.palette",
-                     r"pibb_tl\.tasks")),
-    ("maths", (r"pibb_tl\.regions", r"pibb_tl\.logic(\..*)?", r"pibb_tl\.scales", r"pibb_tl\._dmp_.*",
-               r"pibb_tl\.dmp", r"pibb_tl\.pibb_update", r"pibb_tl\.driver", r"pibb_tl\.checkpoint",
-               r"pibb_tl\.pibb", r"pibb_tl\.baselines", r"pibb_tl\.video")),
-    ("task", (r"pibb_tl\.task", r"pibb_tl\._task_.*", r"pibb_tl\.demo", r"pibb_tl\.diagnosis", r"pibb_tl\.plots")),
-    ("envs", (r"pibb_tl\.envs(\..*)?",)),
-    ("training", (r"pibb_tl\.rollouts", r"pibb_tl\.train_settings", r"pibb_tl\.training", r"pibb_tl\.results",
-                  r"pibb_tl\._run_figures", r"pibb_tl\.recording", r"pibb_tl\.reproduction",
-                  r"pibb_tl\.export", r"pibb_tl\._export_.*", r"pibb_tl\.sweep", r"pibb_tl\._sweep_.*",
-                  r"pibb_tl\.report")),
-    ("interface", (r"pibb_tl\.cli", r"pibb_tl\._cli_args", r"pibb_tl")),
-]
-
-#: Upward imports that are allowed, each for a reason (all of them lazy, inside a function).
-UPWARD = {
-    # the loader checks a UR5e task's reach when it loads (one cached IK model)
-    ("pibb_tl._task_checks", "pibb_tl.envs.reach"),
-    # and whether a task's bottles and rack can stand where it puts them (their sizes live there)
-    ("pibb_tl._task_checks", "pibb_tl.envs.objects"),
-}
+TREE = rules.Tree.of({"pibb_tl": ROOT / "pibb_tl", "pibb_tl.envs": ROOT / "envs"})
+LIBRARY = sorted(TREE.modules.values())
 
 
-def _layer(name: str) -> int:
-    for index, (_, patterns) in enumerate(LAYERS):
-        if any(re.fullmatch(p, name) for p in patterns):
-            return index
-    raise AssertionError(f"module {name} is in no layer of tests/test_architecture.py: give it one")
+def test_the_project_keeps_every_import_rule():
+    assert rules.problems(TREE) == []
 
 
-def _modules() -> dict[str, Path]:
-    out = {}
-    for path in [*(ROOT / "pibb_tl").rglob("*.py"), *(ROOT / "envs").rglob("*.py")]:
-        parts = list(path.relative_to(ROOT).with_suffix("").parts)
-        if parts[0] == "envs":
-            parts = ["pibb_tl", *parts]
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out[".".join(parts)] = path
-    return out
+def test_every_package_and_top_level_module_is_in_a_layer():
+    for name in TREE.modules:
+        rules.layer_of(TREE.unit(name))
 
 
-MODULES = _modules()
+def test_at_most_twelve_modules_sit_directly_in_the_package():
+    direct = sorted(p.name for p in (ROOT / "pibb_tl").glob("*.py"))
+    assert len(direct) <= 12, direct
 
 
-def _type_checking_lines(tree: ast.AST) -> set[int]:
-    lines: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for inner in node.body:
-                lines.update(range(inner.lineno, (inner.end_lineno or inner.lineno) + 1))
-    return lines
-
-
-def imports_of(name: str) -> set[str]:
-    """The ``pibb_tl`` modules that module ``name`` imports (``from pibb_tl import x`` -> ``pibb_tl.x``)."""
-    path = MODULES[name]
-    tree = ast.parse(path.read_text())
-    skip = _type_checking_lines(tree)
-    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        if getattr(node, "lineno", None) in skip:
-            continue
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            if not target.startswith("pibb_tl"):
-                continue
-            subs = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in MODULES]
-            found.update(subs or [target])
-        elif isinstance(node, ast.Import):
-            found.update(a.name for a in node.names if a.name.startswith("pibb_tl"))
-    return {t for t in found if t != name}
-
-
-def test_every_module_is_in_a_layer_and_has_a_row_in_the_docs():
-    doc = (ROOT / "docs" / "ARCHITECTURE.md").read_text()
-    for name, path in MODULES.items():
-        _layer(name)
-        rel = path.relative_to(ROOT).as_posix()
-        if path.name != "__init__.py" or rel == "envs/__init__.py":
-            # a row names the file, or lists it by its base name beside its public module
-            assert f"`{rel}`" in doc or f"`{path.name}`" in doc, f"docs/ARCHITECTURE.md has no row for {rel}"
-
-
-@pytest.mark.parametrize("name", sorted(MODULES))
-def test_imports_run_downwards(name):
-    mine = _layer(name)
-    for target in imports_of(name):
-        if target not in MODULES and target.rsplit(".", 1)[0] in MODULES:
-            target = target.rsplit(".", 1)[0]  # "from pibb_tl.x import name"
-        if (name, target) in UPWARD:
-            continue
-        assert _layer(target) <= mine, (
-            f"{name} ({LAYERS[mine][0]}) imports {target} ({LAYERS[_layer(target)][0]}), a layer above it")
-
-
-def test_every_allowed_upward_import_is_still_made():
-    assert all(target in imports_of(name) for name, target in UPWARD)
+def test_no_function_is_longer_than_80_lines():
+    assert rules.long_functions(LIBRARY) == []
 
 
 def test_no_private_mujoco_module_is_imported():
-    for name, path in MODULES.items():
+    for path in LIBRARY:
         for node in ast.walk(ast.parse(path.read_text())):
             modules = ([node.module or ""] if isinstance(node, ast.ImportFrom)
                        else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
-            assert not any(m.startswith("mujoco._") for m in modules), f"{name} imports {modules}"
+            assert not any(m.startswith("mujoco._") for m in modules), f"{path} imports {modules}"
 
 
-def test_the_layering_test_can_fail():
-    # an oracle for the checker itself: a module of the maths layer importing training is caught
-    assert _layer("pibb_tl.logic.parser") < _layer("pibb_tl.training")
-    assert "pibb_tl.training" in imports_of("pibb_tl.reproduction")
+def test_every_module_has_a_row_in_the_docs():
+    doc = (ROOT / "docs" / "ARCHITECTURE.md").read_text()
+    for name, path in TREE.modules.items():
+        rel = path.relative_to(ROOT).as_posix()
+        if name.split(".")[-1] in ("__main__",):
+            continue
+        assert f"`{rel}`" in doc or f"`{path.name}`" in doc or f"`{path.parent.relative_to(ROOT).as_posix()}/`" in doc, (
+            f"docs/ARCHITECTURE.md has no row for {rel}")
+
+
+# --- the checker can fail: one small tree per broken rule --------------------------------
+
+
+def _tree(tmp_path: Path, files: dict[str, str]) -> rules.Tree:
+    for rel, text in files.items():
+        path = tmp_path / "pibb_tl" / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text))
+    for folder in [tmp_path / "pibb_tl", *(p for p in (tmp_path / "pibb_tl").rglob("*") if p.is_dir())]:
+        (folder / "__init__.py").touch()
+    return rules.Tree.of({"pibb_tl": tmp_path / "pibb_tl"})
+
+
+GOOD = {
+    "errors.py": "class PibbTlError(Exception): ...\n",
+    "logic/__init__.py": "from pibb_tl.logic._parser import parse\n__all__ = ['parse']\n",
+    "logic/_parser.py": "from pibb_tl.errors import PibbTlError\n__all__ = ['parse']\ndef parse(): ...\n",
+    "task/__init__.py": "from pibb_tl.task._task import Task\n__all__ = ['Task']\n",
+    "task/_task.py": "from pibb_tl.logic import parse\nclass Task: ...\n",
+}
+
+
+def test_the_checker_passes_a_good_tree(tmp_path):
+    assert rules.problems(_tree(tmp_path, GOOD)) == []
+
+
+@pytest.mark.parametrize("broken, expected", [
+    ({"logic/_parser.py": "import pibb_tl.task._task\n__all__ = ['parse']\ndef parse(): ...\n"},
+     "private module pibb_tl.task._task"),
+    ({"logic/_parser.py": "if False:\n    from pibb_tl.task import Task\ndef parse(): ...\n"},
+     "import cycle between packages: pibb_tl.logic <-> pibb_tl.task"),
+    ({"logic/_parser.py": "import importlib\ndef parse():\n    importlib.import_module('pibb_tl.task')\n"},
+     "import cycle between packages"),
+    ({"logic/_a.py": "from pibb_tl.logic._b import b\ndef a(): ...\n",
+      "logic/_b.py": "from pibb_tl.logic._a import a\ndef b(): ...\n"},
+     "import cycle between modules: pibb_tl.logic._a <-> pibb_tl.logic._b"),
+    ({"task/_task.py": "from pibb_tl.logic._parser import parse\nclass Task: ...\n"},
+     "private module pibb_tl.logic._parser"),
+    ({"task/_task.py": "from pibb_tl.logic import _helper\nclass Task: ...\n",
+      "logic/__init__.py": "_helper = 1\n"},
+     "imports private name _helper"),
+    ({"task/_task.py": "from pibb_tl import errors\nclass Task: ...\nerrors._secret\n"},
+     "uses private name _secret"),
+    ({"task/_other.py": "from pibb_tl.task._task import Task\n__all__ = ['Task']\n"},
+     "re-export"),
+    ({"errors.py": "from pibb_tl.task import Task\nclass PibbTlError(Exception): ...\n"},
+     "a layer above it"),
+])
+def test_the_checker_catches_each_broken_rule(tmp_path, broken, expected):
+    found = rules.problems(_tree(tmp_path, {**GOOD, **broken}))
+    assert any(expected in line for line in found), found
+
+
+def test_the_length_rule_can_fail(tmp_path):
+    path = tmp_path / "long.py"
+    path.write_text("def f():\n" + "    x = 1\n" * 80)
+    assert rules.long_functions([path]) == [f"{path}:1 f (81 lines)"]

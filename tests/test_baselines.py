@@ -1,4 +1,4 @@
-"""Tests of pibb_tl.baselines: conventional cost by hand, CMA-ES runs."""
+"""Tests of pibb_tl.optim: conventional cost by hand, CMA-ES runs."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pibb_tl.baselines import conventional_cost, optimize_cmaes
-from pibb_tl.pibb import PIBBResult
+from pibb_tl.optim import conventional_cost, optimize_cmaes
+from pibb_tl.optim import PIBBResult
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import pytest
 
 import pibb_tl
 from pibb_tl.cli import main
-from pibb_tl.demo import DemoFileError, fit_demo, read_demo, with_demo, write_demo
+from pibb_tl.task import DemoFileError, fit_demo, read_demo, with_demo, write_demo
 from pibb_tl.dmp import DMP
 from pibb_tl.task import TaskFileError
 from pibb_tl.training import method_task, train

@@ -131,7 +131,7 @@ def test_rerunning_a_finished_run_changes_no_byte_and_trains_nothing(task, tmp_p
     before = {name: (out / name).read_bytes() for name in ("result.json", "theta.npy")}
     checkpoints = checkpoint_contents(out)
 
-    import pibb_tl.training as training
+    import pibb_tl.training._train as training
 
     def no_cost(*args, **kwargs):
         raise AssertionError("a finished run must not evaluate any cost")
@@ -426,7 +426,7 @@ def _writable(folder: str) -> bool:
 
 @pytest.mark.parametrize("kind", ["existing file", "/dev/null", "read-only folder", "inside a file"])
 def test_a_bad_out_is_one_line_before_any_work(kind, tmp_path, capsys, monkeypatch):
-    import pibb_tl.training as training
+    import pibb_tl.training._train as training
 
     monkeypatch.setattr(training, "train", lambda *a, **k: pytest.fail("trained despite a bad --out"))
     (tmp_path / "file").write_text("x")
@@ -459,7 +459,7 @@ def test_the_default_folder_stays_under_runs(name, folder, tmp_path, monkeypatch
 @settings(max_examples=200, deadline=None)
 @given(st.text(max_size=300), st.integers(0, 2**63))
 def test_default_out_dir_is_one_folder_under_runs(name, seed):
-    from pibb_tl.results import MAX_NAME, default_out_dir
+    from pibb_tl.training import MAX_NAME, default_out_dir
 
     out = default_out_dir(name, seed)
     assert out.parent == Path("runs") and out.name.endswith(f"-seed{seed}")
@@ -504,7 +504,7 @@ def test_render_checks_its_target_before_rendering(target, fragment, theta_file,
     ("--workers", "-2"), ("--seed", "one"), ("--max-updates", "1.5"),
 ])
 def test_bad_numeric_options_are_one_line(option, value, tmp_path, capsys, monkeypatch):
-    import pibb_tl.training as training
+    import pibb_tl.training._train as training
 
     monkeypatch.setattr(training, "train", lambda *a, **k: pytest.fail("trained despite a bad option"))
     assert main(["train", "case1", "--out", str(tmp_path / "r"), option, value]) == EXIT_BAD_INPUT
@@ -529,7 +529,7 @@ def test_theta_that_is_not_a_npy_array(tmp_path, capsys):
 
 
 def test_eval_prints_standard_json(theta_file, capsys, monkeypatch):
-    import pibb_tl.training as training
+    import pibb_tl.training as training  # the face: pibb-tl eval imports evaluate from it when it runs
 
     real = training.evaluate
 

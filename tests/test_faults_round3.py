@@ -104,8 +104,8 @@ class _PausedTrain:
 @pytest.fixture()
 def no_simulation(monkeypatch):
     """Make any episode an error: a refusal must come before the first simulation."""
-    import pibb_tl._export_motion as motion
-    import pibb_tl.export as export
+    import pibb_tl.export._motion as motion
+    import pibb_tl.export._export as export
 
     def boom(*args, **kwargs):
         raise AssertionError("simulated before the refusal")
@@ -182,7 +182,7 @@ def test_a_second_train_into_a_folder_in_use_is_refused_and_a_killed_one_leaves_
 def test_sweep_export_and_a_sweeps_run_refuse_a_folder_in_use(tmp_path, capsys, reagent_theta, no_simulation,
                                                                monkeypatch):
     """While a `train` writes into a folder: `sweep --out`, `export --out` and a sweep's run there are refused."""
-    from pibb_tl import sweep
+    from pibb_tl.sweep import _sweep as sweep
 
     held = tmp_path / "held"
     a = _PausedTrain(held, tmp_path)
@@ -318,7 +318,7 @@ def test_object_layouts_that_cannot_exist_are_refused_at_load(case, tmp_path, ca
 
 
 def test_a_layout_built_without_the_loader_is_refused_by_the_scene():
-    from pibb_tl.envs.objects import task_objects
+    from pibb_tl.envs.grasp import task_objects
     from pibb_tl.regions import Sphere
     from pibb_tl.task import load_task
 
@@ -415,7 +415,7 @@ def test_sweep_options_are_bounded_before_ray(option, value, words, tmp_path, ca
 
 
 def test_the_library_sweep_checks_its_bounds_too(tmp_path):
-    from pibb_tl import sweep
+    from pibb_tl.sweep import _sweep as sweep
 
     CASES["sweep options"] += 1
     with pytest.raises(sweep.SweepError, match="--cpus"):
@@ -425,7 +425,7 @@ def test_the_library_sweep_checks_its_bounds_too(tmp_path):
 
 
 def test_a_long_sweep_folder_name_fits_the_file_system(tmp_path):
-    from pibb_tl import sweep
+    from pibb_tl.sweep import _sweep as sweep
 
     CASES["sweep options"] += 1
     values = ",".join(f"'{c * 300}'" for c in "ab")
@@ -437,7 +437,7 @@ def test_a_long_sweep_folder_name_fits_the_file_system(tmp_path):
 
 
 def test_a_sweep_does_not_reuse_a_run_of_an_edited_task_file(tmp_path):
-    from pibb_tl import sweep
+    from pibb_tl.sweep import _sweep as sweep
 
     CASES["sweep reuse"] += 1
     task_file = tmp_path / "mine.toml"
@@ -457,7 +457,7 @@ def test_a_sweep_does_not_reuse_a_run_of_an_edited_task_file(tmp_path):
     # and train, into the same folder, refuses it too: the two agree, comparing the identity train recorded
     assert main(["train", str(task_file), "--out", str(folder), *SMALL]) == EXIT_BAD_INPUT
     stored = json.loads((folder / "checkpoints" / "run.json").read_text())
-    from pibb_tl.results import run_identity
+    from pibb_tl.training import run_identity
 
     assert run_identity(stored["task"], stored["settings"])[1] == sweep.run_digest(c) != sweep.run_digest(d)
 
@@ -477,7 +477,7 @@ def test_out_of_space_during_training_names_the_file(tmp_path, capsys, file_size
 
 
 def test_atomic_write_names_the_file_of_a_failed_write(tmp_path):
-    from pibb_tl._files import atomic_write
+    from pibb_tl.files import atomic_write
 
     CASES["out of space"] += 1
     (tmp_path / "f").write_text("old")

@@ -264,7 +264,7 @@ def test_the_train_verdict_line_names_what_keeps_a_result_from_a_real_arm(tmp_pa
 def test_where_the_fidelities_disagree_the_restart_goes_on_in_physics(tmp_path: Path, monkeypatch) -> None:
     """The disagreement rule, forced: the kinematic judge says satisfied, the physics judge refuses the first
     result, so the restart goes on from it on physics episodes, checkpointed, its figures added."""
-    import pibb_tl.training as training
+    import pibb_tl.training._train as training
 
     calls = {"physics": 0, "kinematic": 0}
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pibb_tl.envs import grasp, scene
-from pibb_tl.envs.clearance import ArmObstacles
+from pibb_tl.envs.arm import ArmObstacles
 from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
 from pibb_tl.task import Task, TaskFileError, load_task
 
@@ -214,7 +214,7 @@ def test_carrying_the_bottle_over_the_other_one_leaves_it_standing(env: UR5eDMPE
     # the plane height keeps the held bottle's bottom above the other bottle's top
     info = _episode(env, OVER_A)
     assert info["grasped"] == "B" and info["placed"] and info["disturbed"] == []
-    from pibb_tl.rollouts import regions_visited
+    from pibb_tl.training import regions_visited
 
     assert regions_visited(env.task, info["trajectory"]) == ["B", "A", "G"]
     assert info["satisfied"] and info["solved"]
@@ -260,9 +260,9 @@ def test_physics_step_divides_the_control_period(env: UR5eDMPEnv) -> None:
 def test_the_cli_and_the_result_report_placed_and_solved(env: UR5eDMPEnv, tmp_path, capsys) -> None:
     import json
 
-    from pibb_tl import cli
+    from pibb_tl.cli import _main as cli
     from pibb_tl.training import RestartSummary, TrainResult
-    from pibb_tl.train_settings import settings_for
+    from pibb_tl.training import settings_for
 
     for points, solved in ((ROUTE_B, True), (INTO_O, False)):
         path = tmp_path / "theta.npy"

@@ -1,8 +1,8 @@
 """The tracker's inverse kinematics against dm_control's, an independent oracle.
 
-``CartesianTracker.solve_ik`` (pibb_tl.envs.tracker) solves for the
+``CartesianTracker.solve_ik`` (pibb_tl.envs.arm) solves for the
 ``attachment_site`` at a target position with the tool held at the tracker's
-orientation (:data:`~pibb_tl.envs.tracker.DOWN`: tool z along -world z, tool
+orientation (:data:`~pibb_tl.envs.arm.DOWN`: tool z along -world z, tool
 x along world x). ``dm_control.utils.inverse_kinematics.qpos_from_site_pose``
 solves the same problem (``target_pos`` plus the ``target_quat`` of ``DOWN``,
 the six arm joints) on a ``dm_control.mujoco.Physics`` over the very
@@ -47,7 +47,7 @@ from dm_control.mujoco import wrapper
 from dm_control.utils import inverse_kinematics
 
 from pibb_tl.envs.scene import build_model
-from pibb_tl.envs.tracker import ARM_JOINTS, DOWN, CartesianTracker
+from pibb_tl.envs.arm import ARM_JOINTS, DOWN, CartesianTracker
 
 #: Position agreement with the target (m): the tracker iterates to 1e-6 m.
 POS_TOL = 1e-5

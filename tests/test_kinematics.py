@@ -1,4 +1,4 @@
-"""Batched numpy kinematics (envs/kinematics.py) against MuJoCo's own, on the UR5e scene and a toy tree."""
+"""Batched numpy kinematics (envs/arm/_kinematics.py) against MuJoCo's own, on the UR5e scene and a toy tree."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from pibb_tl.envs.kinematics import Kinematics, SiteChain, dls_step, rotation_error
-from pibb_tl.envs.tracker import ARM_JOINTS
+from pibb_tl.envs.arm import Kinematics, SiteChain, dls_step, rotation_error
+from pibb_tl.envs.arm import ARM_JOINTS
 
 
 @pytest.fixture(scope="module")

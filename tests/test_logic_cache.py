@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from logic_oracle import REGIONS
-from pibb_tl.logic import parse
+from pibb_tl.logic.parser import parse
 from pibb_tl.logic._formula import EVALUATOR_CACHE_SIZE
 from pibb_tl.regions import Box, Sphere
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from logic_oracle import REGIONS, Oracle
-from pibb_tl.logic import _exact, _smooth, parse
+from pibb_tl.logic import _exact, _smooth
+from pibb_tl.logic.parser import parse
 
 FORMULAS = [
     "(A T B) & (!B U A) & G (!A & !C)",

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from logic_oracle import REGIONS, Oracle, formulas, gap_bound, oracle_nnf, traces
-from pibb_tl.logic import DEFAULT_K1, DEFAULT_K2, parse
+from pibb_tl.logic.robustness import DEFAULT_K1, DEFAULT_K2
+from pibb_tl.logic.parser import parse
 from pibb_tl.logic.syntax import And, Compare, Coord, Not, Or, Top
 from pibb_tl.regions import Sphere
 

@@ -1,4 +1,4 @@
-"""Tests of pibb_tl.pibb: hand-computed updates, boundcovar, determinism, checkpoints."""
+"""Tests of pibb_tl.optim: hand-computed updates, boundcovar, determinism, checkpoints."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from pibb_tl.pibb import (
+from pibb_tl.optim import (
     PIBB,
     CheckpointError,
     PIBBConfig,
@@ -431,7 +431,7 @@ def test_interrupted_run_resumes_exactly(tmp_path: Path, fail_at_call: int, exc:
 KILL_SCRIPT = """
 import os, signal, sys
 import numpy as np
-from pibb_tl.pibb import PIBB
+from pibb_tl.optim import PIBB
 TARGET = np.array([0.8, -0.4, 0.3, 1.2])
 calls = 0
 def cost(X):

@@ -43,7 +43,7 @@ def test_direct_runs_keep_the_task_files_lambda_max():
     # The paper runs build PI^BB as training does: a [pibb] lambda_max is not dropped.
     import numpy as np
 
-    from pibb_tl.pibb import PIBB
+    from pibb_tl.optim import PIBB
     from pibb_tl.reproduction import _direct_run
     from pibb_tl.training import make_cost_function, paper_task
 

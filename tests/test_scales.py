@@ -1,4 +1,4 @@
-"""The length parameterization and the defaults scaled to the task (pibb_tl.scales)."""
+"""The length parameterization and the defaults scaled to the task (pibb_tl.task)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from pibb_tl.dmp import DMP
 from pibb_tl.regions import Box, Cylinder, Sphere
-from pibb_tl.scales import task_scales
+from pibb_tl.task import task_scales
 from pibb_tl.task import Task
 from pibb_tl.training import settings_for
 

@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pibb_tl import sweep
-from pibb_tl._sweep_ray import _check_reachable
+from pibb_tl.sweep import _sweep as sweep
+from pibb_tl.sweep._ray import _check_reachable
 from pibb_tl.cli import EXIT_BAD_INPUT, EXIT_SATISFIED, main
-from pibb_tl.logic import parse
+from pibb_tl.logic.parser import parse
 from pibb_tl.task import load_task
 from pibb_tl.training import save_result, train
 

@@ -13,9 +13,9 @@ import sys
 
 import pytest
 
-from pibb_tl import sweep
-from pibb_tl._sweep_args import SweepError
-from pibb_tl._sweep_ray import check_cpus_per_run, remote_function, run_threads, runtime_env_of
+from pibb_tl.sweep import _sweep as sweep
+from pibb_tl.sweep import SweepError
+from pibb_tl.sweep import check_cpus_per_run, remote_function, run_threads, runtime_env_of
 from pibb_tl.cli import main
 
 ray = pytest.importorskip("ray", reason="the [sweep] extra (Ray) is not installed")
@@ -64,7 +64,7 @@ def test_run_sweep_gives_the_runtime_env_to_ray_init(monkeypatch, tmp_path) -> N
 
 _PROBE = """
 import json, os
-from pibb_tl._sweep_ray import ray_map
+from pibb_tl.sweep import ray_map
 from pibb_tl.envs.ur5e_dmp import physics_threads
 
 def probe():

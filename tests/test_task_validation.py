@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pibb_tl import _task_checks as checks
-from pibb_tl import _validate
+from pibb_tl.task import _checks as checks
+from pibb_tl import validate as _validate
 from pibb_tl.cli import main
 from pibb_tl.dmp import DMP, MAX_GAIN
 from pibb_tl.task import Task, TaskFileError, load_task

@@ -10,7 +10,8 @@ from hypothesis import given, settings, strategies as st
 
 from logic_oracle import DT, REGIONS, Oracle, formulas, gap_bound, oracle_nnf, traces
 from pibb_tl.errors import PibbTlError
-from pibb_tl.logic import FormulaSyntaxError, Interval, _windows, parse
+from pibb_tl.logic.parser import FormulaSyntaxError, parse
+from pibb_tl.logic import Interval, _windows
 from pibb_tl.logic._smooth import smax, smin
 from pibb_tl.logic.routes import routes
 from pibb_tl.logic.syntax import Always, Atom, Eventually, Not, Release, ThenDual, Until

@@ -18,11 +18,23 @@ import warnings
 import numpy as np
 import pytest
 
-from pibb_tl.logic import DEFAULT_RHO_MAX
+from pibb_tl.logic.robustness import DEFAULT_RHO_MAX
 from pibb_tl.logic.syntax import (
-    Always, And, Atom, Compare, Coord, Eventually, Formula, Implies, Interval, Not, Or, Release, Then,
-    ThenDual, Until,
+    Always,
+    And,
+    Atom,
+    Compare,
+    Coord,
+    Eventually,
+    Implies,
+    Not,
+    Or,
+    Release,
+    Then,
+    ThenDual,
+    Until,
 )
+from pibb_tl.logic import Formula, Interval
 from pibb_tl.regions import Box, Sphere
 
 rtamt = pytest.importorskip("rtamt")

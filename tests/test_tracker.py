@@ -1,4 +1,4 @@
-"""The damped-least-squares Cartesian tracker (pibb_tl.envs.tracker)."""
+"""The damped-least-squares Cartesian tracker (pibb_tl.envs.arm)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pibb_tl.envs.tracker import ARM_JOINTS, CartesianTracker
+from pibb_tl.envs.arm import ARM_JOINTS, CartesianTracker
 
 
 def _menagerie_xml() -> str | None:

@@ -240,7 +240,7 @@ def test_train_reagent_through_the_env() -> None:
     TRACKING_BOUND.
     """
     from pibb_tl.logic.routes import routes
-    from pibb_tl.pibb import PIBB
+    from pibb_tl.optim import PIBB
     from pibb_tl.training import settings_for
 
     task = load_task(TASK)

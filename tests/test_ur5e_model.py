@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pibb_tl.envs.tracker import ARM_ACTUATORS as ACTUATORS, ARM_JOINTS as JOINTS  # noqa: E402
+from pibb_tl.envs.arm import ARM_ACTUATORS as ACTUATORS, ARM_JOINTS as JOINTS  # noqa: E402
 LINKS = (
     "base",
     "shoulder_link",

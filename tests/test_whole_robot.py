@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pibb_tl.envs.scene import build_model
-from pibb_tl.envs.tracker import CartesianTracker
+from pibb_tl.envs.arm import CartesianTracker
 from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
 from pibb_tl.task import Task
 

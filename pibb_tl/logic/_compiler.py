@@ -17,13 +17,27 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from . import _exact, _smooth, _windows
-from ..errors import PibbTlError
-from ..regions import Box, Cylinder, Sphere
-from .syntax import (
-    Always, And, Atom, Bottom, Compare, Coord, Eventually, Formula, Implies, Not, Or,
-    Release, Then, ThenDual, Top, Until,
+from pibb_tl.logic import _exact, _smooth, _windows
+from pibb_tl.errors import PibbTlError
+from pibb_tl.regions import Box, Cylinder, Sphere
+from pibb_tl.logic.syntax import (
+    Always,
+    And,
+    Atom,
+    Bottom,
+    Compare,
+    Coord,
+    Eventually,
+    Implies,
+    Not,
+    Or,
+    Release,
+    Then,
+    ThenDual,
+    Top,
+    Until,
 )
+from pibb_tl.logic._formula import Formula
 
 __all__ = ["Compiler", "Env", "sphere_distances"]
 

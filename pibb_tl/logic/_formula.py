@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 
 import numpy as np
 
-from ..errors import PibbTlError
+from pibb_tl.errors import PibbTlError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..regions import Region
+    from pibb_tl.regions import Region
 
 __all__ = [
     "Formula", "Interval", "RESERVED_WORDS", "OPERATOR_LETTERS", "is_valid_name", "name_error",

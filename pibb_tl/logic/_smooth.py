@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from ._exact import row_max, row_min, row_sum
+from pibb_tl.logic._exact import row_max, row_min, row_sum
 
 _NEG = -1e200
 _TINY = 1e-300

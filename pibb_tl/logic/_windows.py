@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._exact import row_max, row_min
-from ._smooth import smax, smin
-from ._exact import then_sig as _then_untimed
-from ._exact import until_sig as _until_untimed
+from pibb_tl.logic._exact import row_max, row_min
+from pibb_tl.logic._smooth import smax, smin
+from pibb_tl.logic._exact import then_sig as _then_untimed
+from pibb_tl.logic._exact import until_sig as _until_untimed
 
 #: e^-640 ~ 1e-278: a block whose every term is at least this (relative to its max) sums exactly
 _SAFE = -640.0

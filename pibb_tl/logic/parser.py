@@ -15,11 +15,32 @@ import re
 from dataclasses import dataclass
 from typing import Collection
 
-from ..errors import PibbTlError
-from ._formula import ERR_BOUND_NEGATIVE, ERR_BOUND_NUMBER, ERR_BOUND_ORDER, is_valid_name, name_error
-from .syntax import (
-    MAX_WEIGHT, MIN_WEIGHT, And, Always, Atom, Bottom, Compare, Coord, Dist, Eventually, Formula,
-    Implies, Interval, Not, Or, Release, Then, ThenDual, Top, Until,
+from pibb_tl.errors import PibbTlError
+from pibb_tl.logic._formula import (
+    ERR_BOUND_NEGATIVE,
+    ERR_BOUND_NUMBER,
+    ERR_BOUND_ORDER,
+    is_valid_name,
+    name_error,
+)
+from pibb_tl.logic._formula import MAX_WEIGHT, MIN_WEIGHT, Formula, Interval
+from pibb_tl.logic.syntax import (
+    And,
+    Always,
+    Atom,
+    Bottom,
+    Compare,
+    Coord,
+    Dist,
+    Eventually,
+    Implies,
+    Not,
+    Or,
+    Release,
+    Then,
+    ThenDual,
+    Top,
+    Until,
 )
 
 __all__ = ["parse", "FormulaSyntaxError", "MAX_DEPTH"]

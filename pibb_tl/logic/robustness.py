@@ -25,9 +25,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..errors import PibbTlError
-from ._compiler import ERR_FORMULA, Compiler, Env
-from ._formula import Formula, install_compiler
+from pibb_tl.errors import PibbTlError
+from pibb_tl.logic._compiler import ERR_FORMULA, Compiler, Env
+from pibb_tl.logic._formula import Formula, install_compiler
 
 __all__ = ["DEFAULT_K1", "DEFAULT_K2", "DEFAULT_RHO_MAX", "compile_formula", "evaluate"]
 

@@ -32,7 +32,8 @@ from __future__ import annotations
 from itertools import product
 from typing import NamedTuple
 
-from .syntax import And, Eventually, Formula, Or
+from pibb_tl.logic.syntax import And, Eventually, Or
+from pibb_tl.logic._formula import Formula
 
 __all__ = ["Route", "routes", "MAX_ROUTES"]
 

@@ -21,10 +21,23 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PibbTlError
-from ._formula import (
-    MAX_WEIGHT, MIN_WEIGHT, OPERATOR_LETTERS, P_AND, P_BINARY, P_IMPLIES, P_OR, P_UNARY, RESERVED_WORDS,
-    Formula, Interval, check_weight, fmt_number, is_valid_name, name_error,
+from pibb_tl.errors import PibbTlError
+from pibb_tl.logic._formula import (
+    MAX_WEIGHT,
+    MIN_WEIGHT,
+    OPERATOR_LETTERS,
+    P_AND,
+    P_BINARY,
+    P_IMPLIES,
+    P_OR,
+    P_UNARY,
+    RESERVED_WORDS,
+    Formula,
+    Interval,
+    check_weight,
+    fmt_number,
+    is_valid_name,
+    name_error,
 )
 
 __all__ = [

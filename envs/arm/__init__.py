@@ -1,0 +1,72 @@
+"""The UR5e's arm controller: forward kinematics (``_kinematics``), the closed-form and the
+damped-least-squares IK (``_analytic_ik``, ``_ik``), the position servos (``_servo``), the physics
+episodes (``_physics``), the clearances (``_clearance``), the Cartesian tracker that runs them in
+order (``_tracker``) and the reach checked when a task loads (``_reach``).
+"""
+
+from __future__ import annotations
+
+from ._analytic_ik import (
+    AnalyticIK,
+    COS_TOL,
+    DHParameters,
+    MODEL_DH,
+    SINGULAR_TOL,
+    UR5E_DH,
+    dh_from_model,
+    forward,
+    solutions,
+)
+from ._clearance import ArmObstacles, SelfClearance
+from ._ik import ArmIK, IKPlan, IK_STRIDE
+from ._kinematics import Kinematics, SiteChain, SitePose, dls_step, mat_to_quat, quat_to_mat, rotation_error
+from ._physics import EpisodePhysics
+from ._reach import (
+    ANCHOR_RADIUS,
+    CONTINUATION_STEPS,
+    PLANE_PROBES,
+    PLANE_PROBES_TEXT,
+    physics_timestep,
+    plane_reachable,
+    reach_error,
+)
+from ._servo import ARM_ACTUATORS, ArmServos
+from ._tracker import ARM_JOINTS, CartesianTracker, DOWN, TrackingResult
+
+__all__ = [
+    "ANCHOR_RADIUS",
+    "ARM_ACTUATORS",
+    "ARM_JOINTS",
+    "AnalyticIK",
+    "ArmIK",
+    "ArmObstacles",
+    "ArmServos",
+    "CONTINUATION_STEPS",
+    "COS_TOL",
+    "CartesianTracker",
+    "DHParameters",
+    "DOWN",
+    "EpisodePhysics",
+    "IKPlan",
+    "IK_STRIDE",
+    "Kinematics",
+    "MODEL_DH",
+    "PLANE_PROBES",
+    "PLANE_PROBES_TEXT",
+    "SINGULAR_TOL",
+    "SelfClearance",
+    "SiteChain",
+    "SitePose",
+    "TrackingResult",
+    "UR5E_DH",
+    "dh_from_model",
+    "dls_step",
+    "forward",
+    "mat_to_quat",
+    "physics_timestep",
+    "plane_reachable",
+    "quat_to_mat",
+    "reach_error",
+    "rotation_error",
+    "solutions",
+]

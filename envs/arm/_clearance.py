@@ -1,0 +1,292 @@
+"""The arm's contacts with the task's obstacles, and its distance to each (SPEC section 8).
+
+Obstacles are the geoms named ``obstacle/<NAME>[/...]`` (``pibb_tl.envs.scene``);
+the arm is every geom on a body that moves (not welded to the world) and is
+not an obstacle, so a gripper and a carried object count as the arm too.
+
+Both measurements are exact where they matter and cheap elsewhere: static
+obstacle geoms get their world bounding box and arm geoms their bounding
+sphere, and only the poses at which a sphere comes near a box are handed to
+MuJoCo (``mj_collision`` for contacts, ``mj_geomDistance`` for distances).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping, Sequence
+
+import mujoco
+import numpy as np
+
+__all__ = ["ArmObstacles", "SelfClearance"]
+
+# The bounds are computed from numpy kinematics, which places mesh geoms within
+# ~1e-7 m of MuJoCo's own poses: widen them by more than that to stay conservative.
+_SLACK = 1e-6
+
+
+class ArmObstacles:
+    """Contacts and signed distances between a model's moving geoms and its obstacles.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The MuJoCo model.
+    cutoff : float
+        Distances (m) are measured exactly up to this value and reported as
+        this value beyond it (``mj_geomDistance``'s ``distmax``).
+    groups : mapping of str to sequence of int, optional
+        The obstacles: name -> geom ids (default: the ``obstacle/<NAME>[/...]``
+        geoms, by name). The table and the bottles are measured with groups of
+        their own (:class:`~pibb_tl.envs.arm.CartesianTracker`).
+    moving : numpy.ndarray of bool, shape (ngeom,), optional
+        The geoms measured against them (default: every geom on a body that
+        moves); obstacle geoms never count.
+
+    Raises
+    ------
+    ValueError
+        ``cutoff`` is not a positive finite number.
+    """
+
+    def __init__(self, model: mujoco.MjModel, cutoff: float, *, groups: Mapping[str, Sequence[int]] | None = None,
+                 moving: np.ndarray | None = None) -> None:
+        if not (math.isfinite(cutoff) and cutoff > 0):
+            raise ValueError(f"clearance_cutoff must be a positive number of metres, got {cutoff!r}")
+        self.model = model
+        self.cutoff = float(cutoff)
+        self._data = mujoco.MjData(model)
+        if groups is None:
+            groups = {}
+            for g in range(model.ngeom):
+                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+                if name.startswith("obstacle/"):
+                    groups.setdefault(name[len("obstacle/"):].split("/")[0], []).append(g)
+        # obstacle name -> its geoms
+        self._obstacle_geoms: dict[str, list[int]] = {k: [int(g) for g in v] for k, v in groups.items()}
+        is_obst = np.zeros(model.ngeom, dtype=bool)
+        for geoms in self._obstacle_geoms.values():
+            is_obst[geoms] = True
+        self._is_obstacle = is_obst
+        self._is_arm = ((model.body_weldid[model.geom_bodyid] != 0) if moving is None
+                        else np.asarray(moving, dtype=bool)) & ~is_obst
+        #: True when the model has any obstacle geom.
+        self.any = bool(is_obst.any())
+        self._pair_cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._init_filter()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The obstacles' names (``obstacle/<NAME>`` geoms)."""
+        return tuple(self._obstacle_geoms)
+
+    def _init_filter(self) -> None:
+        """Bounds that rule out arm-obstacle contacts cheaply (see :meth:`contacts`).
+
+        Static obstacle geoms (on bodies welded to the world, not mocap) get
+        their world axis-aligned bounding box, the collidable arm geoms their
+        bounding-sphere radius, both grown by the geom margins.  A control step
+        at which no arm sphere reaches any obstacle box cannot have an
+        arm-obstacle contact, and the collision detection is skipped there.
+        Obstacles that can move (the bottles) get their bounding sphere at
+        each step's pose instead; a geom without a finite bound disables the
+        filter.
+        """
+        m = self.model
+        self._arm_geoms = np.flatnonzero(self._is_arm & ((m.geom_contype | m.geom_conaffinity) != 0))
+        obst = np.flatnonzero(self._is_obstacle)
+        self._filter = False
+        if not self.any or self._arm_geoms.size == 0:
+            return
+        body = m.geom_bodyid[obst]
+        static = (m.body_weldid[body] == 0) & (m.body_mocapid[m.body_rootid[body]] < 0)
+        if np.any(m.geom_rbound[self._arm_geoms] <= 0) or np.any(m.geom_rbound[obst] <= 0):
+            return
+        self._arm_radius = m.geom_rbound[self._arm_geoms] + m.geom_margin[self._arm_geoms]
+        if not static.all():
+            self._obst_radius = m.geom_rbound[obst] + m.geom_margin[obst]
+            self._filter = "spheres"
+            return
+        d = self._data
+        mujoco.mj_kinematics(m, d)
+        R = d.geom_xmat[obst].reshape(-1, 3, 3)
+        aabb = m.geom_aabb[obst]
+        self._obst_center = d.geom_xpos[obst] + np.einsum("gij,gj->gi", R, aabb[:, :3])
+        self._obst_half = np.einsum("gij,gj->gi", np.abs(R), aabb[:, 3:]) + m.geom_margin[obst][:, None]
+        self._filter = "boxes"
+
+    def _lower_bounds(self, G: np.ndarray) -> np.ndarray:
+        """(T, arm, obstacle geom) lower bounds on the distances at geom centres ``G`` (T, ngeom, 3)."""
+        obst = np.flatnonzero(self._is_obstacle)
+        if not self._filter:
+            return np.full((G.shape[0], self._arm_geoms.size, obst.size), -np.inf)
+        p = G[:, self._arm_geoms, None, :]  # (T, arm, 1, 3)
+        if self._filter == "spheres":
+            gap = p - G[:, None, obst, :]
+            return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - self._obst_radius - _SLACK
+        gap = np.maximum(np.abs(p - self._obst_center) - self._obst_half, 0.0)  # (T, arm, obst, 3)
+        return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - _SLACK
+
+    def _pairs(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Obstacle ``name``'s columns in the bounds, and the (arm geom, obstacle geom) of each pair (cached)."""
+        cached = self._pair_cache.get(name)
+        if cached is None:
+            obstacles = np.flatnonzero(self._is_obstacle)
+            cols = np.flatnonzero(np.isin(obstacles, self._obstacle_geoms[name]))
+            k = np.arange(self._arm_geoms.size * cols.size)
+            cached = self._pair_cache[name] = (cols, self._arm_geoms[k // cols.size], obstacles[cols[k % cols.size]])
+        return cached
+
+    @property
+    def geoms(self) -> np.ndarray:
+        """The geom ids whose centres the measurements read (the collidable moving geoms and the obstacles')."""
+        return np.union1d(self._arm_geoms, np.flatnonzero(self._is_obstacle))
+
+    def maybe_contact(self, G: np.ndarray, lower: np.ndarray | None = None) -> np.ndarray:
+        """(T,) bool: control steps whose arm geom centres ``G`` (T, ngeom, 3) may touch an obstacle.
+
+        ``lower``: the lower bounds of ``G`` (:meth:`_lower_bounds`), if already computed.
+        """
+        if not self._filter:
+            return np.ones(G.shape[0], dtype=bool)
+        return np.any((self._lower_bounds(G) if lower is None else lower) <= 0.0, axis=(1, 2))
+
+    def count_contacts(self, d: mujoco.MjData) -> int:
+        """Arm-obstacle contacts among ``d``'s current contacts."""
+        if not self.any or d.ncon == 0:
+            return 0
+        g = d.contact.geom[: d.ncon]
+        g1, g2 = g[:, 0], g[:, 1]
+        io, ia = self._is_obstacle, self._is_arm
+        return int(np.count_nonzero((io[g1] & ia[g2]) | (io[g2] & ia[g1])))
+
+    def measure(self, qpos: np.ndarray, G: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
+        """:meth:`clearances` and :meth:`contacts` of the same poses, the bounds computed once."""
+        if not self.any:
+            return {}, 0
+        lower = self._lower_bounds(G)
+        return self.clearances(qpos, G, lower=lower), self.contacts(qpos, G, lower=lower)
+
+    def contacts(self, qpos: np.ndarray, G: np.ndarray, *, lower: np.ndarray | None = None) -> int:
+        """Arm-obstacle contacts summed over poses ``qpos`` (T, nq) with geom centres ``G`` (T, ngeom, 3)."""
+        if not self.any:
+            return 0
+        m, d = self.model, self._data
+        total = 0
+        for t in np.flatnonzero(self.maybe_contact(G, lower)):
+            d.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            if d.ncon:
+                total += self.count_contacts(d)
+        return total
+
+    def clearances(self, qpos: np.ndarray, G: np.ndarray, names: Collection[str] | None = None, *,
+                   lower: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Per obstacle, the arm's signed distance (m) to it at each pose ``qpos`` (T, nq).
+
+        ``G`` (T, ngeom, 3) are the geom centres at those poses; ``names``
+        the obstacles to measure (default all). The value is
+        the smallest ``mj_geomDistance`` between a moving collision geom and
+        the obstacle's geoms, negative when they overlap, capped at
+        :attr:`cutoff`.
+
+        Only steps at which some arm geom's bounding sphere comes within the
+        cutoff of the obstacle's bounding box are measured exactly; the others
+        are at least the cutoff away.
+        """
+        m, fk = self.model, self._data
+        cutoff = self.cutoff
+        T = qpos.shape[0]
+        arm = self._arm_geoms
+        obstacles = np.flatnonzero(self._is_obstacle)
+        # lower bounds (T, arm, obstacle geom) on the distance: bounding sphere to bounding box (or sphere)
+        if lower is None:
+            lower = self._lower_bounds(G)
+        out: dict[str, np.ndarray] = {}
+        dist = mujoco.mj_geomDistance
+        fq = fk.qpos
+        posed = -1
+        for name, geoms in self._obstacle_geoms.items():
+            if names is not None and name not in names:
+                continue
+            cols, pair_geom, pair_obst = self._pairs(name)
+            lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
+            values = np.full(T, cutoff)
+            near = lb < cutoff
+            for t in np.flatnonzero(near.any(axis=1)).tolist():
+                if posed != t:
+                    fq[:] = qpos[t]
+                    mujoco.mj_kinematics(m, fk)
+                    posed = t
+                best = cutoff
+                # the candidates nearest first; stop once no pair can beat the best found
+                cand = np.flatnonzero(near[t])
+                row = lb[t, cand]
+                order = np.argsort(row)
+                for bound, g, o in zip(row[order].tolist(), pair_geom[cand[order]].tolist(),
+                                       pair_obst[cand[order]].tolist()):
+                    if bound >= best:
+                        break
+                    best = min(best, dist(m, fk, g, o, best, None))
+                values[t] = best
+            out[name] = values
+        return out
+
+
+class SelfClearance:
+    """The robot's clearance from itself: the smallest distance between two of its links that may touch.
+
+    The pairs are the robot's collidable geoms that MuJoCo would test against
+    each other (``contype``/``conaffinity`` compatible, on bodies that are not
+    the same, not parent and child, and not excluded by the model): for the
+    UR5e, links two or more apart along the arm, e.g. the wrists against the
+    upper arm when the elbow folds. Measured exactly (``mj_geomDistance``)
+    up to ``cutoff``, pruned by bounding spheres.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+    robot : numpy.ndarray of bool, shape (ngeom,)
+        The robot's geoms.
+    cutoff : float
+        Distances (m) beyond it are reported as ``inf`` (they cannot bind).
+    """
+
+    def __init__(self, model: mujoco.MjModel, robot: np.ndarray, cutoff: float) -> None:
+        self.model = model
+        self.cutoff = float(cutoff)
+        self._data = mujoco.MjData(model)
+        body, parent = model.geom_bodyid, model.body_parentid
+        excluded = {(int(s) >> 16, int(s) & 0xFFFF) for s in model.exclude_signature[: model.nexclude]}
+        geoms = np.flatnonzero(robot)
+        pairs = []
+        for i, a in enumerate(geoms):
+            for b in geoms[i + 1 :]:
+                ba, bb = int(body[a]), int(body[b])
+                if ba == bb or parent[ba] == bb or parent[bb] == ba or (min(ba, bb), max(ba, bb)) in excluded:
+                    continue
+                if not (model.geom_contype[a] & model.geom_conaffinity[b] or model.geom_contype[b] & model.geom_conaffinity[a]):
+                    continue
+                pairs.append((int(a), int(b)))
+        self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+        self._radius = (model.geom_rbound + model.geom_margin)[self.pairs].sum(axis=1) if len(pairs) else np.empty(0)
+
+    def clearance(self, qpos: np.ndarray, G: np.ndarray) -> np.ndarray:
+        """(T,) the smallest distance (m) between two robot geoms that may touch, ``inf`` beyond the cutoff."""
+        T = qpos.shape[0]
+        out = np.full(T, np.inf)
+        if not len(self.pairs):
+            return out
+        gap = G[:, self.pairs[:, 0]] - G[:, self.pairs[:, 1]]
+        lower = np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._radius - _SLACK  # (T, pairs)
+        near = lower < self.cutoff
+        m, d = self.model, self._data
+        for t in np.flatnonzero(near.any(axis=1)).tolist():
+            d.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(m, d)
+            best = self.cutoff
+            for a, b in self.pairs[near[t]].tolist():
+                best = min(best, mujoco.mj_geomDistance(m, d, a, b, best, None))
+            out[t] = best if best < self.cutoff else np.inf
+        return out
