@@ -52,8 +52,8 @@ def test_every_module_has_a_row_in_the_docs():
         rel = path.relative_to(ROOT).as_posix()
         if name.split(".")[-1] in ("__main__",):
             continue
-        assert f"`{rel}`" in doc or f"`{path.name}`" in doc or f"`{path.parent.relative_to(ROOT).as_posix()}/`" in doc, (
-            f"docs/ARCHITECTURE.md has no row for {rel}")
+        named = f"`{path.parent.relative_to(ROOT).as_posix()}/`" if path.name == "__init__.py" else f"`{path.name}`"
+        assert f"`{rel}`" in doc or named in doc, f"docs/ARCHITECTURE.md has no row for {rel}"
 
 
 # --- the checker can fail: one small tree per broken rule --------------------------------
