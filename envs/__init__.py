@@ -28,43 +28,38 @@ from __future__ import annotations
 import gymnasium as gym
 
 from pibb_tl.envs.record import RecordEpisodeVideo
+from pibb_tl.envs.robots import DEFAULT_ROBOT, POINT, ROBOTS, UR5E, robot_for
 
 __all__ = ["POINT_ENV_ID", "UR5E_ENV_ID", "RecordEpisodeVideo", "env_id_for"]
 
-POINT_ENV_ID = "pibb_tl/PointDMP-v0"
-UR5E_ENV_ID = "pibb_tl/UR5eDMP-v0"
+#: The environments' ids: the robot registry's (:mod:`pibb_tl.envs.robots`).
+POINT_ENV_ID = POINT.env_id
+UR5E_ENV_ID = UR5E.env_id
 
 
 def env_id_for(task) -> str:
-    """The Gymnasium id of the environment that executes ``task`` (by its ``robot`` key).
+    """The Gymnasium id of the environment that executes ``task`` (the registry's, by its ``robot`` key).
 
     Parameters
     ----------
     task : Task
-        Any object with a ``robot`` attribute (``"ur5e"`` or ``None``).
+        Any object with a ``robot`` attribute (a registry name, or ``None``
+        for the default robot).
 
     Returns
     -------
     str
-        :data:`UR5E_ENV_ID` for a UR5e task, :data:`POINT_ENV_ID` otherwise.
+        ``robot_for(task.robot).env_id``: :data:`UR5E_ENV_ID` for a UR5e task.
     """
-    return UR5E_ENV_ID if getattr(task, "robot", None) == "ur5e" else POINT_ENV_ID
+    return robot_for(getattr(task, "robot", None) or DEFAULT_ROBOT).env_id
 
 
 def _register() -> None:
     registry = gym.envs.registration.registry
-    if POINT_ENV_ID not in registry:
-        gym.register(
-            id=POINT_ENV_ID,
-            entry_point="pibb_tl.envs.point_dmp:PointDMPEnv",
-            vector_entry_point="pibb_tl.envs.vector:point_vector_env",
-        )
-    if UR5E_ENV_ID not in registry:
-        gym.register(
-            id=UR5E_ENV_ID,
-            entry_point="pibb_tl.envs.ur5e_dmp:UR5eDMPEnv",
-            vector_entry_point="pibb_tl.envs.vector:ur5e_vector_env",
-        )
+    for robot in ROBOTS.values():
+        if robot.env_id not in registry:
+            gym.register(id=robot.env_id, entry_point=robot.entry_point,
+                         vector_entry_point=robot.vector_entry_point)
 
 
 _register()

@@ -398,10 +398,9 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
         implicit = extra.get("implicit_robustness")
         if implicit is not None:
             rho, rho_s = min(rho, float(implicit)), min(rho_s, float(implicit))
-        cost_robustness = float(task.cost_from_smooth_robustness(rho_s))
-        cost_path = float(task.path_cost(executed))
-        cost_goal = float(task.goal_cost(executed))
-        cost = cost_robustness + cost_path + cost_goal
+        # The one function of the episode cost, the one training uses too.
+        terms = task.episode_cost(rho_s, executed)
+        cost_robustness, cost_path, cost_goal, cost = (float(t) for t in terms)
         if not np.isfinite(cost):
             # Unreachable within the action bound and the task file's limits; a
             # task built by hand may still overflow, and -inf is no reward.

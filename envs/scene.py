@@ -1,10 +1,11 @@
 """MuJoCo scene composition from a task, with `mujoco.MjSpec`.
 
-The base scene (`pibb_tl/assets/ur5e/scene.xml`) is the project's UR5e on a
+The base scene (`pibb_tl/assets/ur5e/scene.xml`, loaded by the robot registry,
+:func:`pibb_tl.envs.robots.base_spec`) is the project's UR5e on a
 table whose top is the plane z = 0, with the robot base at the world origin:
 task coordinates are world coordinates in metres. `build_spec` adds a task's
 geometry to it (regions, obstacles, the human workspace and the start marker,
-made by :mod:`pibb_tl.envs.task_geoms`, whose names this module re-exports),
+made by :mod:`pibb_tl.envs.task_geoms`, where their geom names are defined),
 the task's objects (:mod:`pibb_tl.envs.grasp`) and the cameras that frame the
 task (:data:`CAMERAS`). The regions' labels (the bare region names) are drawn
 by `pibb_tl.envs.rendering.render_frame`, which writes them into the rendered
@@ -24,10 +25,7 @@ The parsed and compiled base scene is cached (loading the meshes costs about
 
 from __future__ import annotations
 
-import importlib.resources
 import math
-import pathlib
-import threading
 from collections.abc import Mapping
 from typing import Any
 
@@ -38,6 +36,7 @@ from pibb_tl.errors import PibbTlError
 from pibb_tl.regions import Region
 
 from pibb_tl.envs import grasp
+from pibb_tl.envs.robots import base_spec
 from pibb_tl.envs.task_geoms import (
     COLUMN_PREFIX,
     FOOTPRINT_PREFIX,
@@ -52,28 +51,15 @@ from pibb_tl.envs.task_geoms import (
 )
 
 __all__ = [
-    "ASSETS_DIR",
     "CAMERA",
-    "EE_SITE",
-    "HUMAN_WORKSPACE",
-    "FOOTPRINT_PREFIX",
     "CAMERAS",
-    "COLUMN_PREFIX",
-    "START_MARKER",
-    "OBSTACLE_CLEARANCE",
-    "OBSTACLE_PREFIX",
-    "REGION_GROUP",
-    "REGION_PREFIX",
+    "EE_SITE",
     "build_model",
     "build_scene",
     "build_spec",
-    "model_path",
     "region_name",
-    "scene_path",
 ]
 
-#: Folder of the UR5e model, scene and meshes inside the installed package.
-ASSETS_DIR = importlib.resources.files("pibb_tl.assets") / "ur5e"
 #: Name of the flange site (Menagerie's name): the end effector.
 EE_SITE = "attachment_site"
 #: Name of the camera that frames the task area.
@@ -87,51 +73,9 @@ _BAD_DIMENSION = "task.dimension must be 2 or 3, got {!r}"
 _BAD_PLANE_HEIGHT = "task.plane_height must be a finite number of metres for a planar task, got {!r}"
 _PLANE_BELOW_TABLE = "task.plane_height {:.3f} m is at or below the table top (z = 0)"
 _UNKNOWN_OBSTACLE = "obstacle {!r} is not in task.regions"
-_MISSING_ASSET = "the UR5e scene is missing from the installed package: {}"
 
 #: The static body that holds a task's obstacles in a scene with objects (see `build_spec`).
 _OBSTACLE_BODY = "obstacles"
-
-_cache_lock = threading.Lock()
-_base_spec: mujoco.MjSpec | None = None
-
-
-def _asset(filename: str) -> pathlib.Path:
-    path = pathlib.Path(str(ASSETS_DIR / filename))
-    if not path.is_file():
-        raise FileNotFoundError(_MISSING_ASSET.format(path))
-    return path
-
-
-def scene_path() -> pathlib.Path:
-    """The path of the base scene ``scene.xml``.
-
-    Returns
-    -------
-    pathlib.Path
-
-    Raises
-    ------
-    FileNotFoundError
-        The package data is missing.
-    """
-    return _asset("scene.xml")
-
-
-def model_path() -> pathlib.Path:
-    """The path of the bare robot model ``ur5e.xml`` (what the base scene includes).
-
-    Returns
-    -------
-    pathlib.Path
-        ``ASSETS_DIR / "ur5e.xml"``.
-
-    Raises
-    ------
-    FileNotFoundError
-        The package was installed without its model.
-    """
-    return _asset("ur5e.xml")
 
 
 def region_name(name: str) -> str:
@@ -146,25 +90,6 @@ def region_name(name: str) -> str:
     str
     """
     return REGION_PREFIX + name
-
-
-def _load_base_spec() -> mujoco.MjSpec:
-    """A fresh copy of the (cached, compiled once) base scene spec."""
-    global _base_spec
-    with _cache_lock:
-        if _base_spec is None:
-            spec = mujoco.MjSpec.from_file(str(scene_path()))
-            # The base's collision cylinder and the upper arm's stay 3 mm (the
-            # shoulder cylinder) and 13 mm (the tube) apart at every joint angle:
-            # the pan turns both about the base's axis, the lift turns the
-            # shoulder cylinder about its own. Not parent and child, MuJoCo would
-            # still test them at every step for a contact that cannot happen.
-            spec.add_exclude(bodyname1="base", bodyname2="upper_arm_link")
-            # Compiling once loads and processes the meshes; later copies
-            # compile in a tenth of the time.
-            spec.compile()
-            _base_spec = spec
-        return _base_spec.copy()
 
 
 def build_spec(task: Any | None = None) -> mujoco.MjSpec:
@@ -190,7 +115,7 @@ def build_spec(task: Any | None = None) -> mujoco.MjSpec:
     FileNotFoundError
         The package's scene files are missing.
     """
-    spec = _load_base_spec()
+    spec = base_spec()
     if task is None:
         return spec
     dimension = task.dimension

@@ -143,7 +143,6 @@ from typing import Any, Unpack
 import mujoco
 import numpy as np
 
-from pibb_tl.task import objects_problems, ur5e_problems
 from pibb_tl.envs import grasp
 from pibb_tl.envs.base import DMPEnvBase, EnvOptions, TaskLike
 from pibb_tl.envs.arm import ArmObstacles
@@ -259,11 +258,10 @@ class UR5eDMPEnv(DMPEnvBase):
         from pibb_tl.envs.scene import build_model
 
         task_ = self.task
-        # The loader's checks, again for a Task built without it: the plane is
-        # above the table, dt a multiple of the physics step, the points reachable,
-        # no time window with objects.
-        problems = ur5e_problems(task_.dimension, task_.start, task_.goal, task_.plane_height, task_.dt,
-                                 task_.regions, task_.obstacles) + objects_problems(task_.objects, task_.formula)
+        # The loader's checks for a Task built without it (one that came through
+        # the loader was checked there, once): the plane is above the table, dt a
+        # multiple of the physics step, the points reachable, no time window with objects.
+        problems = task_.load_problems()
         if problems:
             raise TaskFileError(task_.source, *problems[0])
         self.model: mujoco.MjModel = build_model(task_)

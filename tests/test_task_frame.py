@@ -2,8 +2,8 @@
 
 The world frame is the task frame: the table top is the plane z = 0, the
 robot base stands at the origin (README, "The frame"). The minimum heights
-the loader applies (:data:`pibb_tl.task.MIN_FLANGE_HEIGHT`,
-:data:`~pibb_tl.task.MIN_PLANE_WITH_OBJECTS`) are measured again here
+the loader applies (:data:`pibb_tl.envs.robots.MIN_FLANGE_HEIGHT`,
+:data:`~pibb_tl.envs.robots.MIN_PLANE_WITH_OBJECTS`) are measured again here
 from the MuJoCo model, so a change of the model or of the bottle moves them
 or fails; each refusal names the file and the key at fault, and every
 built-in and suite task still loads.
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pibb_tl.task import _checks as checks
+from pibb_tl.envs import robots as checks
 from pibb_tl.cli import main
 from pibb_tl.task import Task, TaskFileError, builtin_tasks, load_task
 

@@ -1,7 +1,7 @@
 """The UR5e's arm controller: forward kinematics (``_kinematics``), the closed-form and the
 damped-least-squares IK (``_analytic_ik``, ``_ik``), the position servos (``_servo``), the physics
-episodes (``_physics``), the clearances (``_clearance``), the Cartesian tracker that runs them in
-order (``_tracker``) and the reach checked when a task loads (``_reach``).
+episodes (``_physics``), the clearances (``_clearance``) and the Cartesian tracker that runs them in
+order (``_tracker``). The reach checked when a task loads is the robot registry's (:mod:`pibb_tl.envs.robots`).
 """
 
 from __future__ import annotations
@@ -21,27 +21,16 @@ from ._clearance import ArmObstacles, SelfClearance
 from ._ik import ArmIK, IKPlan, IK_STRIDE
 from ._kinematics import Kinematics, SiteChain, SitePose, dls_step, mat_to_quat, quat_to_mat, rotation_error
 from ._physics import EpisodePhysics
-from ._reach import (
-    ANCHOR_RADIUS,
-    CONTINUATION_STEPS,
-    PLANE_PROBES,
-    PLANE_PROBES_TEXT,
-    physics_timestep,
-    plane_reachable,
-    reach_error,
-)
 from ._servo import ARM_ACTUATORS, ArmServos
 from ._tracker import ARM_JOINTS, CartesianTracker, DOWN, TrackingResult
 
 __all__ = [
-    "ANCHOR_RADIUS",
     "ARM_ACTUATORS",
     "ARM_JOINTS",
     "AnalyticIK",
     "ArmIK",
     "ArmObstacles",
     "ArmServos",
-    "CONTINUATION_STEPS",
     "COS_TOL",
     "CartesianTracker",
     "DHParameters",
@@ -51,8 +40,6 @@ __all__ = [
     "IK_STRIDE",
     "Kinematics",
     "MODEL_DH",
-    "PLANE_PROBES",
-    "PLANE_PROBES_TEXT",
     "SINGULAR_TOL",
     "SelfClearance",
     "SiteChain",
@@ -63,10 +50,7 @@ __all__ = [
     "dls_step",
     "forward",
     "mat_to_quat",
-    "physics_timestep",
-    "plane_reachable",
     "quat_to_mat",
-    "reach_error",
     "rotation_error",
     "solutions",
 ]

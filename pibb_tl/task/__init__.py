@@ -1,6 +1,8 @@
-"""A task: the :class:`Task` (``_task``), the task-file schema and reader (``_schema``, ``_reader``),
-the checks beyond single keys (``_checks``), what a task makes of trajectories (``_semantics``),
-its length scales (``_scales``) and demonstrations (``_demo``).
+"""A task: the :class:`Task` with its robustness and cost (``_task``), the task-file schema
+(``_schema``: every key, its default and the docs table), the reader that checks a file against
+it, one rule per function (``_reader``), the checks beyond single keys (``_checks``), its length
+scales (``_scales``) and demonstrations (``_demo``). What a robot checks is the robot registry's
+(:mod:`pibb_tl.envs.robots`).
 """
 
 from __future__ import annotations
@@ -19,21 +21,17 @@ from ._checks import (
     MAX_SAMPLES,
     MAX_STEPS,
     MAX_WEIGHT,
-    MIN_FLANGE_HEIGHT,
-    MIN_PLANE_WITH_OBJECTS,
     Unreadable,
     memory_estimate,
-    objects_layout_problems,
     objects_problems,
     parse_toml,
     read_text,
     referenceable,
-    table_problems,
-    ur5e_problems,
     window_problems,
 )
 from ._demo import (
     DemoFileError,
+    DemoTask,
     Demonstration,
     MAX_DEMO_BYTES,
     MAX_DEMO_SAMPLES,
@@ -43,35 +41,49 @@ from ._demo import (
     with_demo,
     write_demo,
 )
-from ._reader import TaskReader, builtin_tasks, read_task_file
+from ._reader import RULES, Rule, TaskReader, builtin_tasks, read_task_file
 from ._scales import EXPLORATION_FRACTION, PLATEAU_FRACTION, SMOOTHING_GAIN, TaskScales, task_scales
 from ._schema import (
     COST_MODES,
+    CostSettings,
     DEFAULT_COST_MODE,
     DEFAULT_GOAL_WEIGHT,
     DEFAULT_MARGIN,
     DEFAULT_PATH_WEIGHT,
     DEFAULT_SCALING,
+    DMP_DEFAULTS,
+    KEYS,
+    Key,
     MEASURED_ON,
     PIBB_KEYS,
+    REQUIRED,
     ROBOTS,
     TaskFileError,
+    default,
+    keys_table,
+    section_keys,
 )
-from ._semantics import TaskSemantics
-from ._task import Task, load_task
+from ._task import DIRECT_COST, CostTerms, Task, load_task
 
 __all__ = [
     "COST_MODES",
+    "CostSettings",
+    "CostTerms",
     "DEFAULT_COST_MODE",
     "DEFAULT_GOAL_WEIGHT",
     "DEFAULT_MARGIN",
     "DEFAULT_PATH_WEIGHT",
     "DEFAULT_SAMPLES",
     "DEFAULT_SCALING",
+    "DIRECT_COST",
+    "DMP_DEFAULTS",
     "DemoFileError",
+    "DemoTask",
     "Demonstration",
     "ERR_WINDOW_WITH_OBJECTS",
     "EXPLORATION_FRACTION",
+    "KEYS",
+    "Key",
     "MAX_BASIS",
     "MAX_DEMO_BYTES",
     "MAX_DEMO_SAMPLES",
@@ -86,33 +98,33 @@ __all__ = [
     "MAX_STEPS",
     "MAX_WEIGHT",
     "MEASURED_ON",
-    "MIN_FLANGE_HEIGHT",
-    "MIN_PLANE_WITH_OBJECTS",
     "PIBB_KEYS",
     "PLATEAU_FRACTION",
+    "REQUIRED",
     "ROBOTS",
+    "RULES",
+    "Rule",
     "SMOOTHING_GAIN",
     "Task",
     "TaskFileError",
     "TaskReader",
     "TaskScales",
-    "TaskSemantics",
     "Unreadable",
     "builtin_tasks",
     "check_demo_times",
+    "default",
     "fit_demo",
+    "keys_table",
     "load_task",
     "memory_estimate",
-    "objects_layout_problems",
     "objects_problems",
     "parse_toml",
     "read_demo",
     "read_task_file",
     "read_text",
     "referenceable",
-    "table_problems",
+    "section_keys",
     "task_scales",
-    "ur5e_problems",
     "window_problems",
     "with_demo",
     "write_demo",

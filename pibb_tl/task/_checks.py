@@ -10,16 +10,11 @@ task files"):
   :data:`MAX_SAMPLES`, :data:`MAX_REGIONS`) and the memory one PI^BB update
   needs (:func:`memory_estimate` against :data:`MAX_MEMORY`);
 * region names that a formula can actually use (:func:`referenceable`);
-* for a UR5e task, the control period against the physics step and the reach
-  of the start, the goal, the regions and the plane
-  (:mod:`pibb_tl.envs.arm`, imported only for such a task);
-* for a UR5e task, the table (:func:`table_problems`): no start, goal, plane
-  or region under the table top, at the documented minimum heights
-  (:data:`MIN_FLANGE_HEIGHT`, :data:`MIN_PLANE_WITH_OBJECTS`);
 * no time window in a task with objects (:func:`objects_problems`);
-* time windows that hold a sample and look at the trace (:func:`window_problems`);
-* a layout of bottles and rack that can stand on the table
-  (:func:`objects_layout_problems`, by :mod:`pibb_tl.envs.grasp`).
+* time windows that hold a sample and look at the trace (:func:`window_problems`).
+
+What a robot checks (the UR5e: the table, the reach, the layout of its
+objects) is the robot registry's, :mod:`pibb_tl.envs.robots`.
 """
 
 from __future__ import annotations
@@ -46,17 +41,13 @@ __all__ = [
     "MAX_SAMPLES",
     "MAX_STEPS",
     "MAX_WEIGHT",
-    "MIN_FLANGE_HEIGHT",
-    "MIN_PLANE_WITH_OBJECTS",
     "Unreadable",
     "memory_estimate",
-    "objects_layout_problems",
     "objects_problems",
     "parse_toml",
     "read_text",
     "referenceable",
     "window_problems",
-    "table_problems",
 ]
 
 #: Largest task file read (bytes); a task file is a few hundred.
@@ -95,27 +86,6 @@ ERR_WINDOW_WITH_OBJECTS = (
     "primitives the path's clock stops (1.3 s each), so the window would count the DMP's seconds, not the "
     "executed motion's; remove the window, or the [objects] table"
 )
-
-#: Lowest height (m) of the flange, ``attachment_site`` (the end effector of a
-#: UR5e task without objects), above the table top z = 0, the tool pointing
-#: down as the tracker holds it. Measured from the model: the flange's
-#: collision cylinder (``wrist_3_collision``, half length 23 mm at 77.5 mm
-#: along the wrist-3 link, the site at 100 mm) ends 0.5 mm beyond the site,
-#: and it is the lowest of the wrist's geoms (wrist 2's is 45 mm above the
-#: site, wrist 1's 60 mm); ``tests/test_task_frame.py`` measures it again.
-#: The start, the goal (3-D) and the plane (2-D) must be at least this high.
-MIN_FLANGE_HEIGHT = 0.0005
-#: Lowest plane height (m) of a UR5e task with ``[objects]``. Its flange path
-#: lies on the plane, and the Robotiq 2F-85 and a carried bottle hang below it:
-#: the pinch point 155.8 mm below the flange (``pinch_offset``), the bottle
-#: held 30 mm below its top (``GRASP_BELOW_TOP``), so its bottom 245.8 mm below
-#: the flange (155.8 + 120 - 30): lower, the carried bottle is in the table and
-#: the grasp's "descend" goes up. At plane height it must also pass over the
-#: rack's walls (45 mm above the table) into the slot: 245.8 + 45 = 290.8 mm,
-#: rounded up to the millimetre. (The open gripper's pads, 160.4 mm below the
-#: flange, pass over a standing 120 mm bottle from 280.4 mm.) Measured from
-#: the model by ``tests/test_task_frame.py``; the reagent tasks fly at 0.38 m.
-MIN_PLANE_WITH_OBJECTS = 0.291
 
 # The formula contexts a region name must read as that region in.
 _CONTEXTS = ("{n}", "F {n}", "G !{n}", "{n} U {n}", "{n} & !{n}", "dist({n}) < 1")
@@ -272,139 +242,6 @@ def memory_estimate(
     return total, account
 
 
-def ur5e_problems(
-    dimension: int,
-    start: np.ndarray,
-    goal: np.ndarray,
-    plane_height: float,
-    dt: float,
-    regions: Mapping[str, Any],
-    obstacles: tuple[str, ...],
-) -> list[tuple[str, str]]:
-    """The ``(key, message)`` problems of a UR5e task: plane, control period and reach.
-
-    The task loader and :class:`~pibb_tl.envs.ur5e_dmp.UR5eDMPEnv` (for a task
-    built without the loader) both ask. Imports MuJoCo
-    (:mod:`pibb_tl.envs.arm`), so only a UR5e task pays for it.
-    """
-    from pibb_tl import validate as _validate
-
-    if dimension == 2 and not plane_height > 0.0:
-        return [("plane_height", f"must be above the table (> 0 m) for a planar UR5e task; got {plane_height!r}")]
-    from pibb_tl.envs.arm import _reach as reach
-
-    step = reach.physics_timestep()
-    try:
-        _validate.steps(dt, step, total_name="dt", step_name="the physics step")
-    except _validate.InvalidValue:
-        return [("dt", f"must be a whole multiple of the UR5e model's physics step ({step:g} s); got {dt!r}")]
-    problems: list[tuple[str, str]] = []
-    if dimension == 2 and not reach.plane_reachable(plane_height):
-        return [("plane_height", f"the UR5e reaches no point of the plane z = {plane_height:g} m with the tool "
-                 f"pointing down (tried {reach.PLANE_PROBES_TEXT})")]
-
-    def lift(p: np.ndarray) -> tuple[float, float, float]:
-        p = np.asarray(p, dtype=float)
-        return (float(p[0]), float(p[1]), float(plane_height if dimension == 2 else p[2]))
-
-    points = [("start", lift(start)), ("goal", lift(goal))]
-    points += [(f"regions.{n}.center", lift(r.center)) for n, r in regions.items() if n not in obstacles]
-    for key, point in points:
-        # A path's first point is solved from the home pose; the others along the path.
-        miss = reach.reach_error(point, from_home=key == "start")
-        if miss is not None:
-            shown = ", ".join(f"{v:g}" for v in point)
-            how = "from the home pose" if key == "start" else "from the home pose or along a path"
-            problems.append((key, f"the UR5e cannot reach ({shown}) m (world frame) with the tool pointing down: "
-                             f"the closest IK solution {how} stays {miss:.3f} m away"))
-    return problems
-
-
-def table_problems(
-    dimension: int,
-    start: np.ndarray,
-    goal: np.ndarray,
-    plane_height: float,
-    regions: Mapping[str, Any],
-    obstacles: tuple[str, ...],
-    objects: Mapping[str, Any] | None,
-) -> list[tuple[str, str]]:
-    """The ``(key, message)`` problems of a UR5e task with the table top, the plane z = 0.
-
-    The rules (README, "Task files: the frame"):
-
-    * 2-D: ``plane_height`` at least :data:`MIN_FLANGE_HEIGHT` without
-      objects, :data:`MIN_PLANE_WITH_OBJECTS` with ``[objects]``; an
-      obstacle cylinder's column (``2 half_height`` tall, standing on the
-      table) reaching above the plane, as the scene requires;
-    * 3-D: the start's and the goal's z at least :data:`MIN_FLANGE_HEIGHT`;
-      a region (not an obstacle) whose top is below it lies wholly under
-      the table (the end effector can never be inside) and is refused; one
-      partly under it is allowed (its part above the table can be reached).
-
-    Needs no model (the heights are measured constants), so it runs before
-    the reach checks of :func:`ur5e_problems`, and a point under the table is
-    blamed on the table rather than on the reach.
-
-    Parameters
-    ----------
-    dimension : int
-        2 or 3.
-    start, goal : ndarray
-        The task's start and goal (m, world frame; 2-D: x, y on the plane).
-    plane_height : float
-        The plane of a 2-D task (m).
-    regions : mapping
-        Name -> region, obstacles included.
-    obstacles : tuple of str
-        The names in ``regions`` that are obstacles (not checked here).
-    objects : mapping or None
-        The task's ``[objects]`` (empty or None: none).
-
-    Returns
-    -------
-    list of (str, str)
-        Empty when there is no problem.
-    """
-    problems: list[tuple[str, str]] = []
-    flange = (f"the flange (attachment_site, the end effector) cannot go below z = {MIN_FLANGE_HEIGHT:g} m "
-              "with the tool pointing down (its collision cylinder reaches 0.5 mm beyond it); z = 0 is the table top")
-    if dimension == 2:
-        if objects and plane_height < MIN_PLANE_WITH_OBJECTS:
-            problems.append(("plane_height", (
-                f"must be at least {MIN_PLANE_WITH_OBJECTS:g} m in a task with [objects]; got {plane_height:g}: the "
-                "flange flies on the plane with the gripper below it, and a carried bottle's bottom hangs 0.246 m "
-                "below the flange (pinch point 0.156 m, bottle 0.12 m held 0.03 m below its top); it must clear the "
-                "table and the rack's 0.045 m walls (z = 0 is the table top)")))
-        elif not objects and plane_height < MIN_FLANGE_HEIGHT:
-            problems.append(("plane_height", f"must be at least {MIN_FLANGE_HEIGHT:g} m; got {plane_height:g}: "
-                             + flange))
-        for name in obstacles:
-            # A planar obstacle is a column on the table (pibb_tl.envs.task_geoms); one given a
-            # half_height must reach above the plane, or the arm would fly over what G !O forbids.
-            half_height = getattr(regions[name], "half_height", None)
-            if half_height is not None and 2.0 * half_height <= plane_height:
-                problems.append((f"obstacles.{name}.half_height", (
-                    f"makes a column {2.0 * half_height:g} m tall on the table, not above the plane z = "
-                    f"{plane_height:g} m the end effector moves on: make half_height more than half the plane "
-                    "height, or remove it (the column then reaches 0.03 m above the plane)")))
-        return problems
-    for key, point in (("start", start), ("goal", goal)):
-        z = float(np.asarray(point, dtype=float)[2])
-        if z < MIN_FLANGE_HEIGHT:
-            where = "under the table top" if z < 0.0 else "at the table top"
-            problems.append((key, f"z = {z:g} m is {where}: {flange}"))
-    for name, region in regions.items():
-        if name in obstacles:
-            continue
-        top = float(region.center[2]) + float(region.half_extent[2])
-        if top < MIN_FLANGE_HEIGHT:
-            problems.append((f"regions.{name}.center", (
-                f"the region lies wholly under the table top: its top is at z = {top:g} m, and {flange} "
-                "(a region partly above the table is allowed)")))
-    return problems
-
-
 def window_problems(formula: Any, dt: float, n_steps: int) -> list[tuple[str, str]]:
     """The ``(key, message)`` problems of a formula's time windows with the task's samples.
 
@@ -460,31 +297,12 @@ def window_problems(formula: Any, dt: float, n_steps: int) -> list[tuple[str, st
     return []
 
 
-def objects_layout_problems(bottles: Any, rack: str, regions: Mapping[str, Any],
-                            obstacles: Any) -> list[tuple[str, str]]:
-    """The ``(key, message)`` problems of where a task's bottles and rack stand (:func:`pibb_tl.envs.grasp.layout_problems`).
-
-    Two bottles in one place, a bottle or the rack in an obstacle, a bottle in
-    the rack's slot or its walls: layouts the physics would resolve by
-    throwing things about. Imports MuJoCo (the objects' module), as the UR5e
-    checks do; a task with objects is a UR5e task.
-    """
-    from pibb_tl.envs.grasp import _objects as scene_objects
-
-    def centre(name: str) -> tuple[float, float]:
-        c = regions[name].center
-        return float(c[0]), float(c[1])
-
-    return scene_objects.layout_problems({b: centre(b) for b in bottles}, rack, centre(rack),
-                                         {n: regions[n] for n in obstacles if n in regions})
-
-
 def objects_problems(objects: Mapping[str, Any], formula: Any) -> list[tuple[str, str]]:
     """The ``(key, message)`` problems of a task's objects with its formula.
 
     A time window in a task with objects is one (:data:`ERR_WINDOW_WITH_OBJECTS`).
-    The task loader and :class:`~pibb_tl.envs.ur5e_dmp.UR5eDMPEnv` (for a task
-    built without the loader) both ask, as for :func:`ur5e_problems`.
+    The task loader asks; :meth:`~pibb_tl.task.Task.load_problems` asks again
+    only for a task built without the loader.
 
     Parameters
     ----------

@@ -28,7 +28,7 @@ import dataclasses
 import math
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -37,8 +37,19 @@ from pibb_tl.task._checks import MAX_LENGTH
 from pibb_tl.validate import shorten
 from pibb_tl.errors import PibbTlError
 
-if TYPE_CHECKING:  # task.py imports this module
-    from pibb_tl.task._task import Task
+
+
+class DemoTask(Protocol):
+    """What a demonstration reads of a :class:`~pibb_tl.task.Task` (a protocol: the Task's module imports this one)."""
+
+    name: str
+    dimension: int
+    duration: float
+
+    @property
+    def dmp(self) -> Any: ...
+
+    def replace(self, **changes: Any) -> Any: ...
 
 __all__ = ["Demonstration", "DemoFileError", "read_demo", "check_demo_times", "fit_demo", "with_demo",
            "write_demo", "MAX_DEMO_SAMPLES", "MAX_DEMO_BYTES"]
@@ -106,6 +117,29 @@ def _header(dimension: int | None) -> str:
     return " or ".join(", ".join(("t",) + _AXES[:d]) for d in dims)
 
 
+def _demo_text(p: Path, source: str) -> str:
+    """The text of a demonstration file: at most :data:`MAX_DEMO_BYTES`, UTF-8 (see :func:`read_demo`)."""
+    if not p.is_file():
+        raise DemoFileError(source, None, "no such file")
+    try:
+        # At most MAX_DEMO_BYTES are read: a larger file is refused before it costs memory.
+        with open(p, "rb") as fh:
+            # The size first (0 for a /proc file: the bounded read decides then).
+            raw = b"" if os.fstat(fh.fileno()).st_size > MAX_DEMO_BYTES else fh.read(MAX_DEMO_BYTES + 1)
+            too_large = not raw and os.fstat(fh.fileno()).st_size > MAX_DEMO_BYTES or len(raw) > MAX_DEMO_BYTES
+    except OSError as exc:
+        raise DemoFileError(source, None, f"cannot be read ({exc.strerror or exc})") from None
+    if too_large:
+        raise DemoFileError(source, None, f"larger than {MAX_DEMO_BYTES >> 20} MiB, not a demonstration "
+                            f"(at most {MAX_DEMO_SAMPLES} samples)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DemoFileError(source, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+    return text
+
+
 def read_demo(path: str | Path, dimension: int | None = None) -> Demonstration:
     """Read a demonstration CSV (``t, x, y[, z]`` with a header line).
 
@@ -133,25 +167,7 @@ def read_demo(path: str | Path, dimension: int | None = None) -> Demonstration:
         The message names the file and the line.
     """
     source = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise DemoFileError(source, None, "no such file")
-    try:
-        # At most MAX_DEMO_BYTES are read: a larger file is refused before it costs memory.
-        with open(p, "rb") as fh:
-            # The size first (0 for a /proc file: the bounded read decides then).
-            raw = b"" if os.fstat(fh.fileno()).st_size > MAX_DEMO_BYTES else fh.read(MAX_DEMO_BYTES + 1)
-            too_large = not raw and os.fstat(fh.fileno()).st_size > MAX_DEMO_BYTES or len(raw) > MAX_DEMO_BYTES
-    except OSError as exc:
-        raise DemoFileError(source, None, f"cannot be read ({exc.strerror or exc})") from None
-    if too_large:
-        raise DemoFileError(source, None, f"larger than {MAX_DEMO_BYTES >> 20} MiB, not a demonstration "
-                            f"(at most {MAX_DEMO_SAMPLES} samples)")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise DemoFileError(source, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-
+    text = _demo_text(Path(path), source)
     lines_of_text = text.splitlines()
     rows = csv.reader(lines_of_text)
     columns: list[str] | None = None
@@ -183,21 +199,7 @@ def read_demo(path: str | Path, dimension: int | None = None) -> Demonstration:
         if len(fields) != len(columns):
             raise DemoFileError(source, number, f"{len(fields)} values, expected {len(columns)} "
                                 f"({', '.join(columns)})")
-        values = []
-        for name, field in zip(columns, fields):
-            try:
-                value = float(field)
-            except ValueError:
-                raise DemoFileError(source, number, f"column {name}: {shorten(field, _SHOWN)} is not a "
-                                    "number") from None
-            if not math.isfinite(value):
-                shown = field if len(field) <= _SHOWN else shorten(field, _SHOWN)
-                raise DemoFileError(source, number, f"column {name}: {shown} is not a finite number")
-            if name != "t" and abs(value) > MAX_LENGTH:
-                # The task file's own bound on lengths (pibb_tl.task.MAX_LENGTH).
-                raise DemoFileError(source, number, f"column {name}: {value:g} m is beyond the task files' bound "
-                                    f"on lengths ({MAX_LENGTH:g} m)")
-            values.append(value)
+        values = _row_values(source, number, columns, fields)
         if times and values[0] <= times[-1]:
             raise DemoFileError(source, number, f"t = {values[0]:g} s does not come after the previous "
                                 f"sample's t = {times[-1]:g} s (times must increase)")
@@ -211,6 +213,26 @@ def read_demo(path: str | Path, dimension: int | None = None) -> Demonstration:
     if len(times) < 2:
         raise DemoFileError(source, None, f"needs at least 2 samples, got {len(times)}")
     return Demonstration(np.array(times), np.array(points, dtype=float), np.array(lines), source)
+
+
+def _row_values(source: str, number: int, columns: list[str], fields: list[str]) -> list[float]:
+    """The numbers of one sample row (line ``number``): finite, the coordinates within the lengths' bound."""
+    values = []
+    for name, field in zip(columns, fields):
+        try:
+            value = float(field)
+        except ValueError:
+            raise DemoFileError(source, number, f"column {name}: {shorten(field, _SHOWN)} is not a "
+                                "number") from None
+        if not math.isfinite(value):
+            shown = field if len(field) <= _SHOWN else shorten(field, _SHOWN)
+            raise DemoFileError(source, number, f"column {name}: {shown} is not a finite number")
+        if name != "t" and abs(value) > MAX_LENGTH:
+            # The task file's own bound on lengths (pibb_tl.task.MAX_LENGTH).
+            raise DemoFileError(source, number, f"column {name}: {value:g} m is beyond the task files' bound "
+                                f"on lengths ({MAX_LENGTH:g} m)")
+        values.append(value)
+    return values
 
 
 def check_demo_times(demo: Demonstration, duration: float) -> None:
@@ -232,7 +254,7 @@ def check_demo_times(demo: Demonstration, duration: float) -> None:
                             f"t = {demo.times[i]:g} s is after the task's duration ({duration:g} s)")
 
 
-def fit_demo(task: Task, demo: Demonstration | str | Path, *, ridge: float = 1e-8) -> np.ndarray:
+def fit_demo(task: DemoTask, demo: Demonstration | str | Path, *, ridge: float = 1e-8) -> np.ndarray:
     """The ``theta`` of ``task``'s DMP that follows ``demo`` best (least squares).
 
     Parameters
@@ -263,7 +285,7 @@ def fit_demo(task: Task, demo: Demonstration | str | Path, *, ridge: float = 1e-
     return task.dmp.fit(demo.positions, times=demo.times, ridge=ridge)
 
 
-def with_demo(task: Task, path: str | Path) -> Task:
+def with_demo(task: DemoTask, path: str | Path) -> Any:
     """``task`` starting from the demonstration in ``path`` (relative to the working directory).
 
     The same as ``[dmp] init = PATH`` in the task file; the file is checked now.

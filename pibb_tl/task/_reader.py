@@ -10,9 +10,11 @@ fields of a :class:`~pibb_tl.task.Task`. Every problem is a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -24,9 +26,11 @@ from pibb_tl.dmp import MAX_GAIN, SCALINGS
 from pibb_tl.logic.parser import FormulaSyntaxError, parse
 from pibb_tl.logic.robustness import MAX_PARAMETER
 from pibb_tl.regions import Region, RegionFieldError, region_from_dict
+from pibb_tl.envs.robots import robot_for
+from pibb_tl.task._demo import DemoFileError, check_demo_times, read_demo
 from pibb_tl.task._scales import task_scales
 
-__all__ = ["TaskReader", "builtin_tasks", "read_task_file"]
+__all__ = ["RULES", "Rule", "TaskReader", "builtin_tasks", "read_task_file"]
 
 
 class TaskReader:
@@ -86,8 +90,6 @@ class TaskReader:
 
     def demo(self, value: Any, dimension: int, duration: float) -> str:
         """``[dmp] init``: a demonstration file, relative to the task file; checked now."""
-        from pibb_tl.task._demo import DemoFileError, check_demo_times, read_demo
-
         if not isinstance(value, str) or not value.strip():
             raise self.fail("dmp.init", f"must be the path of a demonstration CSV (t, x, y[, z]), got {value!r}")
         path = Path(value)
@@ -129,29 +131,30 @@ class TaskReader:
         if rname in defined:
             raise self.fail(key, "is defined twice (as a region and as an obstacle)")
 
-    def read(self) -> dict[str, Any]:
-        """The fields of the :class:`~pibb_tl.task.Task`, every key checked.
+    # -- the rules, in the order a file is checked: one function each -----------------
+    # Each reads the task-file keys (top-level tables) and the fields it declares in
+    # RULES and sets the fields it gives; read() runs them all, reread() the ones a
+    # change reaches.
 
-        Returns
-        -------
-        dict
-            Keyword arguments of ``Task``.
-
-        Raises
-        ------
-        TaskFileError
-            The first problem found, with its key.
-        """
-        data = self.table(self.data, "", schema.TOP_KEYS)
+    def top(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """The top-level keys: all known, the required ones given."""
+        self.table(data, "", schema.TOP_KEYS)
         for key in schema.REQUIRED_KEYS:
             if key not in data:
                 raise self.fail(key, "missing required key")
+
+    def name(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``name``: one printable line."""
         name = data["name"]
         if not isinstance(name, str) or not name.strip():
             raise self.fail("name", f"must be a non-empty string, got {_validate.shorten(name)}")
         if len(name) > checks.MAX_NAME or not name.isprintable():
             raise self.fail("name", f"must be one line of at most {checks.MAX_NAME} printable characters; "
                             f"got {_validate.shorten(name)}")
+        f["name"] = name
+
+    def timing(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``dimension``, ``start``, ``goal``, ``duration``, ``dt``, and the samples they make."""
         dimension = self.integer(data["dimension"], "dimension")
         if dimension not in (2, 3):
             raise self.fail("dimension", f"must be 2 or 3, got {dimension!r}")
@@ -168,7 +171,11 @@ class TaskReader:
         if n_steps > checks.MAX_STEPS:
             raise self.fail("duration", f"gives {n_steps} samples per trajectory (duration / dt + 1), more than "
                             f"the limit {checks.MAX_STEPS}: shorten the duration or use a larger dt")
+        f.update(dimension=dimension, start=start, goal=goal, duration=duration, dt=dt, n_steps=n_steps)
 
+    def regions(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``[regions]``, ``[obstacles]`` (with ``measured_on``) and ``human_workspace``."""
+        dimension = f["dimension"]
         regions: dict[str, Region] = {}
         obstacles: list[str] = []
         ee_obstacles: list[str] = []
@@ -180,7 +187,7 @@ class TaskReader:
                 key = f"{section}.{rname}"
                 self.region_name(rname, key, regions)
                 spec = dict(self.table(spec, key, None))
-                measured_on = spec.pop("measured_on", "robot")
+                measured_on = spec.pop("measured_on", schema.MEASURED_ON[0])
                 if section == "obstacles":
                     self.choice(measured_on, f"{key}.measured_on", schema.MEASURED_ON)
                     obstacles.append(rname)
@@ -191,110 +198,169 @@ class TaskReader:
                                     "at the end effector")
                 regions[rname] = self.region(spec, key, dimension)
         human = data.get("human_workspace")
-        human_region = self.region(human, "human_workspace", dimension) if human is not None else None
+        f.update(regions=regions, obstacles=tuple(obstacles), end_effector_obstacles=tuple(ee_obstacles),
+                 human_workspace=self.region(human, "human_workspace", dimension) if human is not None else None)
 
-        robot = self.choice(data.get("robot", "point"), "robot", schema.ROBOTS)
-        plane_height = self.number(data.get("plane_height", 0.0), "plane_height",
+    def robot(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``robot`` (the registry's names), ``plane_height`` (2-D only) and ``description``."""
+        robot = self.choice(data.get("robot", schema.default("robot")), "robot", schema.ROBOTS)
+        plane_height = self.number(data.get("plane_height", schema.default("plane_height")), "plane_height",
                                    minimum=-checks.MAX_LENGTH, maximum=checks.MAX_LENGTH)
-        if dimension == 3 and "plane_height" in data:
+        if f["dimension"] == 3 and "plane_height" in data:
             raise self.fail("plane_height", "is for 2-D tasks only (the plane z = plane_height a planar UR5e task "
                             "moves on); a 3-D task gives z in its start, goal and regions: remove it")
-        description = data.get("description", "")
+        description = data.get("description", schema.default("description"))
         if not isinstance(description, str) or len(description) > checks.MAX_DESCRIPTION:
             raise self.fail("description", f"must be a string of at most {checks.MAX_DESCRIPTION} characters")
+        f.update(robot=robot, plane_height=plane_height, description=description)
 
-        dmp = self.table(data.get("dmp", {}), "dmp", schema.DMP_KEYS)
-        n_basis = self.integer(dmp.get("basis", 10), "dmp.basis", minimum=2, maximum=checks.MAX_BASIS)
-        alpha_z = self.number(dmp.get("alpha_z", 25.0), "dmp.alpha_z", positive=True, maximum=MAX_GAIN)
-        beta_z = dmp.get("beta_z")
+    def dmp(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``[dmp]``: basis, gains, scaling (with its amplitude) and the demonstration."""
+        dmp = self.table(data.get("dmp", {}), "dmp", schema.section_keys("dmp"))
+        n_basis = self.integer(dmp.get("basis", schema.default("dmp.basis")), "dmp.basis", minimum=2,
+                               maximum=checks.MAX_BASIS)
+        alpha_z = self.number(dmp.get("alpha_z", schema.default("dmp.alpha_z")), "dmp.alpha_z", positive=True,
+                              maximum=MAX_GAIN)
+        beta_z = dmp.get("beta_z", schema.default("dmp.beta_z"))
         if beta_z is not None:
             beta_z = self.number(beta_z, "dmp.beta_z", positive=True, maximum=MAX_GAIN)
-        scaling = self.choice(dmp.get("scaling", schema.DEFAULT_SCALING), "dmp.scaling", SCALINGS)
+        scaling = self.choice(dmp.get("scaling", schema.default("dmp.scaling")), "dmp.scaling", SCALINGS)
         amplitude = dmp.get("amplitude")
         if amplitude is not None:
             if scaling != "amplitude":
                 raise self.fail("dmp.amplitude", f'is only used with dmp.scaling = "amplitude"; the scaling is '
                                 f'"{scaling}" (set dmp.scaling = "amplitude" or remove the amplitude)')
-            amplitude = tuple(self.vector(amplitude, "dmp.amplitude", dimension, bound=checks.MAX_WEIGHT).tolist())
+            amplitude = tuple(self.vector(amplitude, "dmp.amplitude", f["dimension"],
+                                          bound=checks.MAX_WEIGHT).tolist())
         elif scaling == "amplitude":
             raise self.fail("dmp.amplitude", 'is required when dmp.scaling = "amplitude"')
         init = dmp.get("init")
         if init is not None:
-            init = self.demo(init, dimension, duration)
+            init = self.demo(init, f["dimension"], f["duration"])
+        f.update(n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling, amplitude=amplitude, init=init)
 
+    def formula(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``formula``: parsed against the regions, its coordinates and windows within the task."""
         formula_text = data["formula"]
         if not isinstance(formula_text, str):
             raise self.fail("formula", f"must be a string, got {_validate.shorten(formula_text)}")
         try:
-            parsed = parse(formula_text, names=regions, context=f"task {name}")
+            parsed = parse(formula_text, names=f["regions"], context=f"task {f['name']}")
         except FormulaSyntaxError as exc:
             raise self.fail("formula", "\n" + str(exc)) from None
-        names = parsed.names
-        beyond = sorted("xyz"[a] for a in parsed.axes if a >= dimension)
+        beyond = sorted("xyz"[a] for a in parsed.axes if a >= f["dimension"])
         if beyond:
-            raise self.fail("formula", f"uses coordinate {', '.join(beyond)} but the task has dimension {dimension}")
-        problems = checks.window_problems(parsed, dt, n_steps)
-        if problems:
-            raise self.fail(*problems[0])
-        scales = task_scales((start, goal), regions, names, n_steps)
+            raise self.fail("formula", f"uses coordinate {', '.join(beyond)} but the task has dimension "
+                            f"{f['dimension']}")
+        self.first(checks.window_problems(parsed, f["dt"], f["n_steps"]))
+        f.update(formula_text=formula_text, parsed=parsed,
+                 scales=task_scales((f["start"], f["goal"]), f["regions"], parsed.names, f["n_steps"]))
 
-        smoothing = self.table(data.get("smoothing", {}), "smoothing", schema.SMOOTHING_KEYS)
-        k1 = self.number(smoothing.get("k1", scales.smoothing), "smoothing.k1", positive=True, maximum=MAX_PARAMETER)
-        k2 = self.number(smoothing.get("k2", scales.smoothing), "smoothing.k2", positive=True, maximum=MAX_PARAMETER)
+    def smoothing(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``[smoothing]``: k1, k2, by default from the task's scales."""
+        smoothing = self.table(data.get("smoothing", {}), "smoothing", schema.section_keys("smoothing"))
+        derived = f["scales"].smoothing
+        f["k1"] = self.number(smoothing.get("k1", derived), "smoothing.k1", positive=True, maximum=MAX_PARAMETER)
+        f["k2"] = self.number(smoothing.get("k2", derived), "smoothing.k2", positive=True, maximum=MAX_PARAMETER)
 
-        cost = self.table(data.get("cost", {}), "cost", schema.COST_KEYS)
-        cost_mode = self.choice(cost.get("mode", schema.DEFAULT_COST_MODE), "cost.mode", schema.COST_MODES)
-        margin = self.number(cost.get("margin", scales.margin), "cost.margin", positive=True,
-                             maximum=checks.MAX_LENGTH)
-        path_weight = self.number(cost.get("path_length", schema.DEFAULT_PATH_WEIGHT), "cost.path_length", minimum=0.0,
-                                  maximum=checks.MAX_WEIGHT)
-        goal_weight = self.number(cost.get("goal", schema.DEFAULT_GOAL_WEIGHT), "cost.goal", minimum=0.0,
-                                  maximum=checks.MAX_WEIGHT)
+    def cost(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``[cost]``: the :class:`~pibb_tl.task.CostSettings`, the margin by default from the task's scales."""
+        cost = self.table(data.get("cost", {}), "cost", schema.section_keys("cost"))
+        f["cost_settings"] = schema.CostSettings(
+            mode=self.choice(cost.get("mode", schema.default("cost.mode")), "cost.mode", schema.COST_MODES),
+            margin=self.number(cost.get("margin", f["scales"].margin), "cost.margin", positive=True,
+                               maximum=checks.MAX_LENGTH),
+            path_length=self.number(cost.get("path_length", schema.default("cost.path_length")),
+                                    "cost.path_length", minimum=0.0, maximum=checks.MAX_WEIGHT),
+            goal=self.number(cost.get("goal", schema.default("cost.goal")), "cost.goal", minimum=0.0,
+                             maximum=checks.MAX_WEIGHT),
+        )
 
-        pibb = self.pibb(dict(self.table(data.get("pibb", {}), "pibb", schema.PIBB_KEYS)))
-        estimate, account = checks.memory_estimate(n_steps, dimension, n_basis,
-                                                   pibb.get("samples", checks.DEFAULT_SAMPLES), parsed)
+    def memory(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """One PI^BB update's memory (:func:`~pibb_tl.task.memory_estimate`) within the limit."""
+        pibb = f["pibb"]
+        estimate, account = checks.memory_estimate(f["n_steps"], f["dimension"], f["n_basis"],
+                                                   pibb.get("samples", checks.DEFAULT_SAMPLES), f["parsed"])
         if estimate > checks.MAX_MEMORY:
             raise self.fail("pibb.samples" if "samples" in pibb else "duration",
                             f"one PI^BB update would need about {estimate / 2**30:.1f} GiB ({account}), more than "
                             f"the limit {checks.MAX_MEMORY / 2**30:g} GiB: use fewer steps (a shorter duration or "
                             "a larger dt), fewer basis functions or fewer samples")
-        if robot == "ur5e":
-            # The table first: a point under it is blamed on the table, not on the reach.
-            problems = checks.table_problems(dimension, start, goal, plane_height, regions, tuple(obstacles),
-                                             data.get("objects"))
-            if problems:
-                raise self.fail(*problems[0])
-            problems = checks.ur5e_problems(dimension, start, goal, plane_height, dt, regions, tuple(obstacles))
-            if problems:
-                raise self.fail(*problems[0])
 
-        objects = self.objects(data.get("objects"), robot, dimension, regions, obstacles)
-        problems = checks.objects_problems(objects, parsed)
+    def robot_checks(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """What the robot checks at load (:meth:`pibb_tl.envs.robots.Robot.load_problems`; the UR5e: table, reach)."""
+        geometry = SimpleNamespace(**{k: f[k] for k in _GEOMETRY}, objects=data.get("objects"))
+        self.first(robot_for(f["robot"]).load_problems(geometry))
+
+    def objects_formula(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """No time window with ``[objects]`` (:func:`~pibb_tl.task.objects_problems`)."""
+        self.first(checks.objects_problems(f["objects"], f["parsed"]))
+
+    def explicit(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """The method settings the file set itself (:attr:`~pibb_tl.task.Task.explicit`)."""
+        f["explicit"] = frozenset(
+            f"{section}.{key}" for section in ("dmp", "smoothing", "cost") for key in data.get(section, {})
+            if f"{section}.{key}" in schema.METHOD_KEYS
+        )
+
+    def first(self, problems: Sequence[tuple[str, str]]) -> None:
+        """Raise the first of ``(key, message)`` problems, if any."""
         if problems:
             raise self.fail(*problems[0])
-        explicit = frozenset(
-            f"{section}.{key}" for section, table in (("dmp", dmp), ("smoothing", smoothing), ("cost", cost))
-            for key in table if f"{section}.{key}" in schema.METHOD_KEYS
-        )
-        return dict(
-            name=name, dimension=dimension, start=start, goal=goal, duration=duration, dt=dt,
-            formula_text=formula_text, regions=regions, obstacles=tuple(obstacles),
-            end_effector_obstacles=tuple(ee_obstacles),
-            human_workspace=human_region, robot=robot, plane_height=plane_height,
-            n_basis=n_basis, alpha_z=alpha_z, beta_z=beta_z, scaling=scaling,
-            amplitude=amplitude, init=init, k1=k1, k2=k2, cost_mode=cost_mode, margin=margin,
-            path_weight=path_weight, goal_weight=goal_weight, pibb=pibb, description=description, source=self.source,
-            explicit=explicit, objects=objects,
-        )
 
-    def objects(self, value: Any, robot: str, dimension: int, regions: Mapping[str, Region],
-                obstacles: Sequence[str]) -> dict[str, Any]:
-        """The ``[objects]`` table: region names of the bottles and of the rack (UR5e, planar)."""
+    def read(self) -> dict[str, Any]:
+        """The fields of the :class:`~pibb_tl.task.Task`, every key checked (every rule of :data:`RULES`).
+
+        Returns
+        -------
+        dict
+            Keyword arguments of ``Task``.
+
+        Raises
+        ------
+        TaskFileError
+            The first problem found, with its key.
+        """
+        fields: dict[str, Any] = {}
+        for rule in RULES:
+            getattr(self, rule.name)(self.data, fields)
+        return {k: v for k, v in fields.items() if k not in _DERIVED} | {"source": self.source}
+
+    def reread(self, known: Mapping[str, Any], changed: Collection[str]) -> dict[str, Any]:
+        """The fields after a change of some keys: only the rules the change reaches run again.
+
+        Parameters
+        ----------
+        known : Mapping
+            The fields (and :data:`_DERIVED` values) before the change.
+        changed : collection of str
+            The top-level keys (tables) that changed.
+
+        Returns
+        -------
+        dict
+            The fields that the rules run again gave; the others are unchanged.
+        """
+        fields: dict[str, Any] = {}
+        dirty: set[str] = set()
+        for rule in RULES:
+            if rule.name == "top" or rule.keys & set(changed) or rule.needs & dirty:
+                getattr(self, rule.name)(self.data, _Overlay(fields, known))
+                dirty |= rule.gives
+        return {k: v for k, v in fields.items() if k not in _DERIVED}
+
+    def objects(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
+        """``[objects]``: region names of the bottles and of the rack (a robot that holds objects, planar)."""
+        f["objects"] = self.object_names(data.get("objects"), f["robot"], f["dimension"], f["regions"],
+                                         f["obstacles"])
+
+    def object_names(self, value: Any, robot: str, dimension: int, regions: Mapping[str, Region],
+                     obstacles: Sequence[str]) -> dict[str, Any]:
+        """The ``[objects]`` table checked: ``{"bottles": (region, ...), "rack": region}``, or empty."""
         if value is None:
             return {}
-        table = self.table(value, "objects", schema.OBJECT_KEYS)
-        if robot != "ur5e" or dimension != 2:
+        table = self.table(value, "objects", schema.section_keys("objects"))
+        if not robot_for(robot).holds_objects or dimension != 2:
             raise self.fail("objects", 'bottles and a rack need a planar UR5e task (robot = "ur5e", dimension = 2)')
         bottles = table.get("bottles")
         if not isinstance(bottles, list) or not bottles or not all(isinstance(b, str) for b in bottles):
@@ -307,13 +373,12 @@ class TaskReader:
                 raise self.fail(key, f"{name!r} is not a region of the task (obstacles cannot hold objects)")
         if len(set(bottles)) != len(bottles) or rack in bottles:
             raise self.fail("objects", "each bottle and the rack need a region of their own")
-        problems = checks.objects_layout_problems(bottles, rack, regions, obstacles)
-        if problems:
-            raise self.fail(*problems[0])
+        self.first(robot_for(robot).layout_problems(bottles, rack, regions, obstacles))
         return {"bottles": tuple(bottles), "rack": rack}
 
-    def pibb(self, pibb: dict[str, Any]) -> dict[str, Any]:
+    def pibb(self, data: Mapping[str, Any], f: dict[str, Any]) -> None:
         """The ``[pibb]`` table, checked: integers are integers, bounds, and the lambdas together."""
+        pibb = dict(self.table(data.get("pibb", {}), "pibb", schema.PIBB_KEYS))
         lows = {"seed": 0, "patience": 1}
         for key, value in pibb.items():
             if key == "lambda_max" and value is None:
@@ -333,7 +398,63 @@ class TaskReader:
             if lmax < pibb["lambda_min"]:
                 raise self.fail("pibb.lambda_max", f"must be >= pibb.lambda_min ({pibb['lambda_min']!r}); "
                                 f"got {lmax!r}")
-        return pibb
+        f["pibb"] = pibb
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One rule of the reader: the method ``name`` reads ``keys`` (top-level) and the fields ``needs``, sets ``gives``."""
+
+    name: str
+    keys: frozenset[str]
+    needs: frozenset[str]
+    gives: frozenset[str]
+
+
+def _rule(name: str, keys: str, needs: str, gives: str) -> Rule:
+    return Rule(name, frozenset(keys.split()), frozenset(needs.split()), frozenset(gives.split()))
+
+
+#: The reader's rules in the order a file is checked (the first problem is the one reported).
+RULES: tuple[Rule, ...] = (
+    _rule("top", "", "", ""),
+    _rule("name", "name", "", "name"),
+    _rule("timing", "dimension start goal duration dt", "", "dimension start goal duration dt n_steps"),
+    _rule("regions", "regions obstacles human_workspace", "dimension",
+          "regions obstacles end_effector_obstacles human_workspace"),
+    _rule("robot", "robot plane_height description", "dimension", "robot plane_height description"),
+    _rule("dmp", "dmp", "dimension duration", "n_basis alpha_z beta_z scaling amplitude init"),
+    _rule("formula", "formula", "name regions dimension dt n_steps start goal", "formula_text parsed scales"),
+    _rule("smoothing", "smoothing", "scales", "k1 k2"),
+    _rule("cost", "cost", "scales", "cost_settings"),
+    _rule("pibb", "pibb", "", "pibb"),
+    _rule("memory", "", "n_steps dimension n_basis pibb parsed", ""),
+    _rule("robot_checks", "objects", "robot dimension start goal plane_height dt regions obstacles", ""),
+    _rule("objects", "objects", "robot dimension regions obstacles", "objects"),
+    _rule("objects_formula", "", "objects parsed", ""),
+    _rule("explicit", "dmp smoothing cost", "", "explicit"),
+)
+#: What the rules pass on that is not a Task field (the Task derives them again).
+_DERIVED = {"n_steps", "parsed", "scales"}
+#: The fields a robot's load checks read (:class:`pibb_tl.envs.robots.TaskGeometry`, with ``objects``).
+_GEOMETRY = ("dimension", "start", "goal", "plane_height", "dt", "regions", "obstacles")
+
+
+class _Overlay(dict):
+    """The fields being read again, falling back to the ones known before (a task's)."""
+
+    def __init__(self, fields: dict[str, Any], known: Mapping[str, Any]) -> None:
+        super().__init__()
+        self.fields, self.known = fields, known
+
+    def __getitem__(self, key: str) -> Any:
+        return self.fields[key] if key in self.fields else self.known[key]
+
+    def __setitem__(self, key: str, value: Any) -> None:
+        self.fields[key] = value
+
+    def update(self, *args: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        self.fields.update(*args, **kwargs)
 
 
 def builtin_tasks() -> list[str]:
