@@ -30,9 +30,10 @@
   table, ``marker/S``.
 
 A region is drawn from the :class:`pibb_tl.regions.Region` it is (its
-``center``, ``half_extent`` and whether its x-y section is a disc); the one
-choice per shape is the MuJoCo primitive it maps to (:func:`_solid`,
-:func:`_prism`). Every non-colliding geom casts no shadow: it would darken
+``center``, ``half_extent`` and whether its x-y section is a disc); the
+MuJoCo primitive of each shape is the shape's own hook (``solid()``,
+``prism()``, :mod:`pibb_tl.regions`): a shape without one is an error, never a
+silent cylinder. Every non-colliding geom casts no shadow: it would darken
 what it marks.
 """
 
@@ -46,7 +47,7 @@ import numpy as np
 
 from pibb_tl import palette
 from pibb_tl.errors import PibbTlError
-from pibb_tl.regions import Box, Region, Sphere, region_from_dict
+from pibb_tl.regions import Region, region_from_dict
 
 __all__ = [
     "COLUMN_PREFIX",
@@ -94,6 +95,8 @@ _WORKSPACE_ALPHA = 0.3
 
 # Error messages.
 _NO_TO_DICT = "{}: a region must have a to_dict() method, got {!r}"
+_NO_GEOMETRY = ("unknown region shape {}: it has no {}() hook, so it has no collision geometry "
+                "(a shape gives its own, pibb_tl.regions)")
 _BAD_DIMENSION = "{}: center must have {} finite coordinates, got {!r}"
 _COLUMN_BELOW_PLANE = ("{}: a planar column must reach above the end-effector plane: its top 2 * half_height = "
                        "{:.3f} m is not above plane_height {:.3f} m")
@@ -194,22 +197,23 @@ def add_task_geoms(
         _add_start_marker(world, start, dimension, plane_height)
 
 
+def _geom(region: Region, hook: str, *args: float) -> tuple[mujoco.mjtGeom, tuple[float, ...]]:
+    """The MuJoCo primitive and size a region's own hook gives (``solid``, ``prism``): each shape says its own."""
+    make = getattr(region, hook, None)
+    if not callable(make):
+        raise PibbTlError(_NO_GEOMETRY.format(type(region).__name__, hook))
+    kind, size = make(*args)
+    return getattr(mujoco.mjtGeom, f"mjGEOM_{kind.upper()}"), tuple(size)
+
+
 def _solid(region: Region) -> tuple[mujoco.mjtGeom, tuple[float, ...]]:
     """The MuJoCo primitive and size of the region's own 3-D shape."""
-    half = region.half_extent
-    if isinstance(region, Sphere):
-        return mujoco.mjtGeom.mjGEOM_SPHERE, half[:1]
-    if isinstance(region, Box):
-        return mujoco.mjtGeom.mjGEOM_BOX, half
-    return mujoco.mjtGeom.mjGEOM_CYLINDER, (half[0], half[2])
+    return _geom(region, "solid")
 
 
 def _prism(region: Region, half_height: float) -> tuple[mujoco.mjtGeom, tuple[float, ...]]:
     """The MuJoCo primitive and size of the upright prism over the region's x-y section."""
-    hx, hy = region.half_extent[:2]
-    if isinstance(region, Box):
-        return mujoco.mjtGeom.mjGEOM_BOX, (hx, hy, half_height)
-    return mujoco.mjtGeom.mjGEOM_CYLINDER, (hx, half_height)  # a disc: hx is the radius
+    return _geom(region, "prism", half_height)
 
 
 def _add_geom(

@@ -22,6 +22,12 @@ default). The figures, the point environment's frames and the MuJoCo scene
 draw a region from it, its ``center`` and its ``half_extent``, never from the
 shape's own fields. For these axis-aligned shapes the central section and the
 projection on that plane are the same set.
+
+A shape carries its own hooks, so that adding one is adding a class here and
+its row in :data:`SHAPES`: the signed distance (the logic's predicate), the
+footprint (the figures) and its collision geometry, ``solid()`` and
+``prism(half_height)`` (a MuJoCo geom type name and size, which
+:mod:`pibb_tl.envs.task_geoms` builds). A name not in :data:`SHAPES` is an error.
 """
 
 from __future__ import annotations
@@ -86,6 +92,12 @@ class Region(Protocol):
 
     def to_dict(self) -> dict:
         """The task-file (TOML) fields of the region."""
+
+    def solid(self) -> tuple[str, tuple[float, ...]]:
+        """The collision primitive of the region's own 3-D shape: a MuJoCo geom type name and its size (m)."""
+
+    def prism(self, half_height: float) -> tuple[str, tuple[float, ...]]:
+        """The primitive of the upright prism over the region's x-y section, ``half_height`` (m) tall either side."""
 
 
 def _vector(value: Any, name: str) -> tuple[float, ...]:
@@ -245,6 +257,14 @@ class Sphere(_Shape):
         """Task-file fields: shape, center, radius."""
         return {"shape": "sphere", "center": list(self.center), "radius": self.radius}
 
+    def solid(self) -> tuple[str, tuple[float, ...]]:
+        """``("sphere", (radius,))``."""
+        return "sphere", self.half_extent[:1]
+
+    def prism(self, half_height: float) -> tuple[str, tuple[float, ...]]:
+        """A cylinder over the disc: ``("cylinder", (radius, half_height))``."""
+        return "cylinder", (self.half_extent[0], half_height)
+
 
 @dataclass(frozen=True)
 class Box(_Shape):
@@ -306,6 +326,15 @@ class Box(_Shape):
     def to_dict(self) -> dict:
         """Task-file fields: shape, center, half_size."""
         return {"shape": "box", "center": list(self.center), "half_size": list(self.half_size)}
+
+    def solid(self) -> tuple[str, tuple[float, ...]]:
+        """``("box", half_extent)``."""
+        return "box", self.half_extent
+
+    def prism(self, half_height: float) -> tuple[str, tuple[float, ...]]:
+        """``("box", (hx, hy, half_height))``."""
+        hx, hy = self.half_extent[:2]
+        return "box", (hx, hy, half_height)
 
 
 @dataclass(frozen=True)
@@ -371,6 +400,15 @@ class Cylinder(_Shape):
         if self.half_height is not None:
             d["half_height"] = self.half_height
         return d
+
+    def solid(self) -> tuple[str, tuple[float, ...]]:
+        """``("cylinder", (radius, half height))``, axis along z."""
+        half = self.half_extent
+        return "cylinder", (half[0], half[2])
+
+    def prism(self, half_height: float) -> tuple[str, tuple[float, ...]]:
+        """``("cylinder", (radius, half_height))``."""
+        return "cylinder", (self.half_extent[0], half_height)
 
 
 #: shape name -> (class, required fields, optional fields)
