@@ -25,8 +25,6 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 __all__ = [
     "DEFAULT_SAMPLES",
     "ERR_WINDOW_WITH_OBJECTS",

@@ -1,10 +1,15 @@
 """Reading a task: from a built-in name or a file to TOML, and from TOML to checked fields.
 
 :func:`read_task_file` finds and parses the file; :class:`TaskReader` checks
-every key of the result against the schema (:mod:`pibb_tl.task`),
-with the single values checked by :mod:`pibb_tl.validate` and the rest of
-"validation at the door" by :mod:`pibb_tl.task`, and returns the
-fields of a :class:`~pibb_tl.task.Task`. Every problem is a
+every key of the result against the schema (``_schema``, :data:`~pibb_tl.task.KEYS`:
+the allowed keys and the defaults), one rule per method, in the order of
+:data:`RULES` (the first problem found is the one reported). The single values
+are checked by :mod:`pibb_tl.validate`, the rest of "validation at the door"
+by ``_checks`` and, for what a robot requires, by the robot registry
+(:meth:`pibb_tl.envs.robots.Robot.load_problems`). Each rule declares the keys
+and fields it reads and the fields it gives, so that
+:meth:`~pibb_tl.task.Task.replace` runs again only the rules a change reaches
+(:meth:`TaskReader.reread`). Every problem is a
 :class:`~pibb_tl.task.TaskFileError` that names the file and the key.
 """
 

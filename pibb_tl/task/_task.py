@@ -13,13 +13,13 @@ Every problem in a task file is reported as a :class:`TaskFileError` that names
 the file and the key (``case9.toml: key 'regions.A.radius': must be a positive
 number, got -1``), never as a traceback from inside the loader.
 
-This module holds the :class:`Task` dataclass, what it derives (formula, DMP,
-scales) and :func:`load_task`. The rest lives in private modules, every public
-name re-exported here: the task-file schema and :class:`TaskFileError`
-(:mod:`pibb_tl.task`), finding a task and checking each key
-(:mod:`pibb_tl.task`, with :mod:`pibb_tl.task`), and the
-robustness and cost of trajectories, which :class:`Task` inherits from
-:class:`pibb_tl.task.TaskSemantics`.
+This module holds the task as one concept: the :class:`Task` dataclass, what
+it derives (formula, DMP, scales), what it makes of trajectories (their
+robustness, whole-robot included, and the episode cost, :meth:`Task.episode_cost`,
+the one function the environments and training call) and :func:`load_task`.
+The task-file schema, the reader and the checks are the package's other
+modules (:mod:`pibb_tl.task`); what a robot checks is the robot registry's
+(:mod:`pibb_tl.envs.robots`).
 """
 
 
