@@ -25,6 +25,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from pibb_tl.task._schema import DMP_DEFAULTS
+
 __all__ = [
     "DEFAULT_SAMPLES",
     "ERR_WINDOW_WITH_OBJECTS",
@@ -87,8 +89,8 @@ ERR_WINDOW_WITH_OBJECTS = (
 
 # The formula contexts a region name must read as that region in.
 _CONTEXTS = ("{n}", "F {n}", "G !{n}", "{n} U {n}", "{n} & !{n}", "dist({n}) < 1")
-# Forcing samples per output step of the DMP's response (pibb_tl.dmp.DEFAULT_SUBSTEPS).
-_SUBSTEPS = 10
+# Forcing samples per output step of the DMP's response: the DMP's own default.
+_SUBSTEPS = DMP_DEFAULTS["substeps"]
 # (M, T, T) arrays alive at once in a smoothed windowed operator: the window,
 # its exponentials and running sums (pibb_tl.logic._smooth). Measured: a peak of
 # 5.0 M T^2 floats for F (A U B) at T = 250, 500 and 1000 (tracemalloc).

@@ -490,7 +490,9 @@ class Task:
                 data[key] = value
         known = _Known(self)
         fields = TaskReader(data, self.source).reread(known, {key.partition(".")[0] for key in changes})
-        return dataclasses.replace(self, **fields)._as_checked()
+        copy = dataclasses.replace(self, **fields)
+        # Checked when this task was: the rules the change reaches ran, the others held already.
+        return copy._as_checked() if self.checked else copy
 
     def _as_checked(self) -> Task:
         """This task, marked as checked by the reader (``dataclasses.replace`` makes an unchecked copy)."""
