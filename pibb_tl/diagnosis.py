@@ -25,18 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pibb_tl.logic.syntax import (
-    And,
-    Atom,
-    Always,
-    Bottom,
-    Compare,
-    Coord,
-    Eventually,
-    Not,
-    Or,
-    Then,
-    Top,
-    Until,
+    And, Atom, Always, Bottom, Compare, Coord, Eventually, Not, Or, Then, Top, Until,
 )
 from pibb_tl.logic import Formula
 from pibb_tl.task import Task

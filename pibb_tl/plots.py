@@ -22,7 +22,8 @@ if TYPE_CHECKING:
     from pibb_tl.regions import Region
     from pibb_tl.task import Task
 
-__all__ = ["plot_learning_curves", "plot_mean_std_curves", "plot_trajectories", "draw_region"]
+__all__ = ["plot_learning_curves", "plot_mean_std_curves", "plot_trajectories", "draw_region", "pyplot",
+           "save_figure"]
 
 #: Opacity of a filled region, and of the human workspace under the regions
 #: (fainter: it is the background they are read against).
@@ -30,9 +31,12 @@ REGION_ALPHA = 0.35
 WORKSPACE_ALPHA = 0.15
 
 
-def _pyplot():
-    # Imported lazily and with Agg forced: plotting is optional at import time
-    # of the library, and a headless node has no display for other backends.
+def pyplot():
+    """``matplotlib.pyplot`` with the Agg backend, imported on first use.
+
+    Imported lazily and with Agg forced: plotting is optional at import time
+    of the library, and a headless node has no display for other backends.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -41,16 +45,19 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | Path) -> Path:
-    # Atomically and through no link (pibb_tl.files.atomic_write), in the
-    # format the suffix names (PNG without one).
+def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` and close it; returns the path.
+
+    Atomically and through no link (:func:`pibb_tl.files.atomic_write`), in
+    the format the suffix names (PNG without one).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fmt = path.suffix[1:].lower() or "png"
     try:
         atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=120, bbox_inches="tight"))
     finally:
-        _pyplot().close(fig)
+        pyplot().close(fig)
     return path
 
 
@@ -167,53 +174,71 @@ def plot_trajectories(
     Path
         ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     trajs = [np.asarray(trajectories)] if np.ndim(trajectories) == 2 else list(trajectories)
     views = [(0, 1)] if task.dimension == 2 else [(0, 1), (0, 2), (1, 2)]
     fig, axs = plt.subplots(1, len(views), figsize=(5.5 * len(views), 5.5), squeeze=False)
     colours = palette.region_colours(task.regions, task.obstacles)
     for ax, (a, b) in zip(axs[0], views):
-        if task.human_workspace is not None:
-            draw_region(ax, task.human_workspace, colour=palette.HUMAN_WORKSPACE.hex, label=None, axes=(a, b),
-                        alpha=WORKSPACE_ALPHA)
-            _label_workspace(ax, task.human_workspace, (a, b))
-        for name, region in task.regions.items():
-            # a region holding S or G (the goal region, usually) has its name above the marker, not under it
-            offset = (0.0, 14.0) if _marked(region, (task.start, task.goal), (a, b)) else (0.0, 0.0)
-            draw_region(ax, region, colour=colours[name].hex, label=name, axes=(a, b), label_offset=offset)
+        _draw_scene(ax, task, colours, (a, b))
         for i, Y in enumerate(trajs):
             emphasis = highlight is None and len(trajs) == 1 or i == highlight
             ax.plot(Y[:, a], Y[:, b], color=palette.PATH.hex, lw=2.0 if emphasis else 0.8,
                     alpha=1.0 if emphasis else 0.45)
         if planned is not None:
-            ax.plot(planned[:, a], planned[:, b], "--", color=palette.PATH.hex, lw=1.0, alpha=0.6,
-                    label="planned")
-            gap = np.linalg.norm(trajs[0] - planned, axis=1)
-            if parts is not None and gap.max() > parts:
-                apart = np.flatnonzero(gap > parts)
-                ax.plot(trajs[0][apart, a], trajs[0][apart, b], "o", mfc="none", color=palette.FINDING.hex,
-                        ms=6, label=f"executed > {parts * 1000:.0f} mm off the plan")
-                k = int(np.argmax(gap))
-                ax.annotate(f"{gap[k] * 1000:.0f} mm", (trajs[0][k, a], trajs[0][k, b]), textcoords="offset points",
-                            xytext=(8, -12), fontsize=8, color=palette.FINDING_TEXT.hex)
+            _draw_planned(ax, trajs[0], planned, parts, (a, b))
             if ax is axs[0][-1]:
                 ax.legend(loc="best", fontsize=7)
-        ax.plot(task.start[a], task.start[b], "s", color=palette.MARKER.hex, ms=8)
-        ax.annotate("S", (task.start[a], task.start[b]), textcoords="offset points", xytext=(-12, -12))
-        ax.plot(task.goal[a], task.goal[b], "*", color=palette.MARKER.hex, ms=12)
-        for finding in findings:
-            if finding.point is None:
-                continue
-            ax.plot(finding.point[a], finding.point[b], "x", color=palette.FINDING.hex, ms=12, mew=3)
-            ax.annotate(finding.part, (finding.point[a], finding.point[b]), textcoords="offset points",
-                        xytext=(8, 8), fontsize=8, color=palette.FINDING_TEXT.hex)
+        _draw_markers(ax, task, findings, (a, b))
         ax.set_aspect("equal")
         ax.set_xlabel(f"{'xyz'[a]} [m]")
         ax.set_ylabel(f"{'xyz'[b]} [m]")
         ax.grid(alpha=0.3)
         ax.autoscale_view()
     fig.suptitle(title or f"{task.name}: {task.formula_text}", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
+
+
+def _draw_scene(ax, task: Task, colours: Mapping, axes: tuple[int, int]) -> None:
+    """The human workspace (under everything) and the task's regions, named, in the view ``axes``."""
+    if task.human_workspace is not None:
+        draw_region(ax, task.human_workspace, colour=palette.HUMAN_WORKSPACE.hex, label=None, axes=axes,
+                    alpha=WORKSPACE_ALPHA)
+        _label_workspace(ax, task.human_workspace, axes)
+    for name, region in task.regions.items():
+        # a region holding S or G (the goal region, usually) has its name above the marker, not under it
+        offset = (0.0, 14.0) if _marked(region, (task.start, task.goal), axes) else (0.0, 0.0)
+        draw_region(ax, region, colour=colours[name].hex, label=name, axes=axes, label_offset=offset)
+
+
+def _draw_planned(ax, executed: np.ndarray, planned: np.ndarray, parts: float | None,
+                  axes: tuple[int, int]) -> None:
+    """The planned path dashed; with ``parts`` (m), the executed samples farther than that from it ringed
+    and the largest gap labelled."""
+    a, b = axes
+    ax.plot(planned[:, a], planned[:, b], "--", color=palette.PATH.hex, lw=1.0, alpha=0.6, label="planned")
+    gap = np.linalg.norm(executed - planned, axis=1)
+    if parts is not None and gap.max() > parts:
+        apart = np.flatnonzero(gap > parts)
+        ax.plot(executed[apart, a], executed[apart, b], "o", mfc="none", color=palette.FINDING.hex,
+                ms=6, label=f"executed > {parts * 1000:.0f} mm off the plan")
+        k = int(np.argmax(gap))
+        ax.annotate(f"{gap[k] * 1000:.0f} mm", (executed[k, a], executed[k, b]), textcoords="offset points",
+                    xytext=(8, -12), fontsize=8, color=palette.FINDING_TEXT.hex)
+
+
+def _draw_markers(ax, task: Task, findings: Sequence, axes: tuple[int, int]) -> None:
+    """S, G and each finding where it binds (a red cross and its part of the formula)."""
+    a, b = axes
+    ax.plot(task.start[a], task.start[b], "s", color=palette.MARKER.hex, ms=8)
+    ax.annotate("S", (task.start[a], task.start[b]), textcoords="offset points", xytext=(-12, -12))
+    ax.plot(task.goal[a], task.goal[b], "*", color=palette.MARKER.hex, ms=12)
+    for finding in findings:
+        if finding.point is None:
+            continue
+        ax.plot(finding.point[a], finding.point[b], "x", color=palette.FINDING.hex, ms=12, mew=3)
+        ax.annotate(finding.part, (finding.point[a], finding.point[b]), textcoords="offset points",
+                    xytext=(8, 8), fontsize=8, color=palette.FINDING_TEXT.hex)
 
 
 def plot_learning_curves(
@@ -239,7 +264,7 @@ def plot_learning_curves(
     Path
         ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, values in curves.items():
         values = np.asarray(values, dtype=float)
@@ -250,7 +275,7 @@ def plot_learning_curves(
     ax.grid(alpha=0.3)
     if len(curves) > 1:
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_mean_std_curves(
@@ -284,7 +309,7 @@ def plot_mean_std_curves(
     Path
         The PNG written.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, runs in runs_by_method.items():
         length = max(len(r) for r in runs)
@@ -301,4 +326,4 @@ def plot_mean_std_curves(
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)

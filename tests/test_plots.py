@@ -12,7 +12,7 @@ from pibb_tl.task import Task
 
 def _canvas(draw, limits):
     """Draw on a bare 400x400 px axes (no grid, no frame) and return the pixels and the data->pixel map."""
-    plt = plots._pyplot()
+    plt = plots.pyplot()
     fig = plt.figure(figsize=(4, 4), dpi=100)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
@@ -59,8 +59,8 @@ def test_a_region_is_filled_exactly_where_it_is(region, axes):
 
 def test_trajectory_plot_uses_the_palette_and_the_outlines(tmp_path, monkeypatch):
     figures = []
-    save = plots._save
-    monkeypatch.setattr(plots, "_save", lambda fig, path: (figures.append(fig), save(fig, path))[1])
+    save = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: (figures.append(fig), save(fig, path))[1])
     task = Task.from_dict({
         "name": "t3", "dimension": 3, "start": [0, 0, 0], "goal": [1, 1, 1], "duration": 2.0, "dt": 0.02,
         "formula": "F A & F C & G !O",
@@ -91,7 +91,7 @@ def test_the_goal_regions_name_clears_the_goal_star_and_the_human_workspace_is_n
     from pibb_tl.task import load_task
 
     figures = []
-    monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig) or Path(path))
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig) or Path(path))
     task = load_task(name)
     plots.plot_trajectories(task, task.dmp.positions(np.zeros(task.n_params)), tmp_path / "t.png")
     fig = figures[0]
@@ -117,4 +117,4 @@ def test_the_goal_regions_name_clears_the_goal_star_and_the_human_workspace_is_n
         x1, y1 = ax.transData.transform((outline[:, 0].max(), outline[:, 1].max()))
         assert x0 <= inside.x0 and inside.y1 <= y1 + 0.5 and inside.y0 >= y0  # in the shaded area, from its corner
     for f in figures:
-        plots._pyplot().close(f)
+        plots.pyplot().close(f)

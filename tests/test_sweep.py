@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pibb_tl.sweep import RAY_MISSING, ray_map
 from pibb_tl.sweep import _sweep as sweep
 from pibb_tl.sweep._ray import _check_reachable
 from pibb_tl.cli import EXIT_BAD_INPUT, EXIT_SATISFIED, main
@@ -148,7 +149,7 @@ def test_missing_ray_says_how_to_install(monkeypatch, tmp_path, capsys):
     assert main(["sweep", "case1", "--out", str(tmp_path)]) == EXIT_BAD_INPUT
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err == f"pibb-tl sweep: error: {sweep.RAY_MISSING}\n"
+    assert captured.err == f"pibb-tl sweep: error: {RAY_MISSING}\n"
 
 
 def test_an_address_where_nothing_listens_fails_in_seconds():
@@ -297,24 +298,24 @@ def test_a_run_on_another_node_ships_the_same_folder_back(local_ray, tmp_path):
     c = sweep.plan(["case2-prefer-a"], [3], sets=SMALL)[0]
     job = {"task": c.task.to_dict(), "source": c.task.source, "method": c.method, "seed": c.seed,
            "driver_node": "another-node", "folder": str(tmp_path / "never-written")}
-    reply = sweep._execute(job)
+    reply = sweep.execute_job(job)
     assert reply["ok"] and not (tmp_path / "never-written").exists()
     assert {"result.json", "theta.npy", "learning_curve.png", "trajectory.png"} <= set(reply["files"])
-    sweep._write_shipped(tmp_path / "shipped", reply["files"])
+    sweep.write_shipped(tmp_path / "shipped", reply["files"])
     assert sweep.completed(c, tmp_path / "shipped") == reply["summary"]
     local = train(c.task, seed=3, progress=False, **SMALL_KW)
     assert np.array_equal(np.load(tmp_path / "shipped" / "theta.npy"), local.theta)
 
 
 def test_ray_map_keeps_the_order_of_the_calls(local_ray):
-    assert sweep.ray_map([lambda k=k: k * k for k in range(5)]) == [0, 1, 4, 9, 16]
+    assert ray_map([lambda k=k: k * k for k in range(5)]) == [0, 1, 4, 9, 16]
 
 
 def test_reproduction_on_ray_equals_the_one_by_one_run(local_ray):
     from pibb_tl.reproduction import run_experiments
 
     here = run_experiments([0], max_updates=3, progress=False)
-    on_ray = run_experiments([0], max_updates=3, progress=False, map_fn=sweep.ray_map)
+    on_ray = run_experiments([0], max_updates=3, progress=False, map_fn=ray_map)
     assert [(r.experiment, r.optimizer) for r in on_ray] == [(r.experiment, r.optimizer) for r in here]
     for a, b in zip(here, on_ray):
         assert (a.satisfied, a.robustness, a.route, a.updates, a.rollouts, a.curve) == (

@@ -55,7 +55,7 @@ def test_run_sweep_gives_the_runtime_env_to_ray_init(monkeypatch, tmp_path) -> N
         seen.update(address=address, runtime_env=runtime_env)
         raise RuntimeError("stop here")
 
-    monkeypatch.setattr(sweep, "_connect", connect)
+    monkeypatch.setattr(sweep, "connect", connect)
     combos = sweep.plan(["case1"], 1)
     with pytest.raises(RuntimeError, match="stop here"):
         sweep.run_sweep(combos, tmp_path, runtime_env='{"env_vars": {"A": "1"}}', echo=None)

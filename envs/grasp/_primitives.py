@@ -99,6 +99,17 @@ def _visit(path_xy: np.ndarray, region: Any, after: int, target: Sequence[float]
     return first + int(np.argmin(d))
 
 
+def _first_bottle(xy: np.ndarray, objects: Objects) -> tuple[str, int] | None:
+    """The bottle whose region the path ``xy`` (T, 2) visits first and the sample it is grasped at
+    (ties by name), or None without a visit."""
+    first = None
+    for name, centre in objects.bottles.items():
+        t = _visit(xy, objects.bottle_regions[name], 0, centre)
+        if t is not None and (first is None or t < first[1] or (t == first[1] and name < first[0])):
+            first = (name, t)
+    return first
+
+
 def schedule(path: np.ndarray, objects: Objects, dt: float, pinch_offset: float) -> Schedule:
     """Inserts the grasp and place primitives into a planned path.
 
@@ -122,11 +133,7 @@ def schedule(path: np.ndarray, objects: Objects, dt: float, pinch_offset: float)
     P = np.asarray(path, dtype=float)
     T = P.shape[0]
     xy = P[:, :2]
-    first = None
-    for name, centre in objects.bottles.items():
-        t = _visit(xy, objects.bottle_regions[name], 0, centre)
-        if t is not None and (first is None or t < first[1] or (t == first[1] and name < first[0])):
-            first = (name, t)
+    first = _first_bottle(xy, objects)
     if first is None:
         return Schedule(P.copy(), np.full(T, OPEN), np.arange(T), None, {})
     bottle, t_grasp = first

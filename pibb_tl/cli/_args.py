@@ -88,7 +88,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sub.add_parser("tasks", help="list the built-in tasks")
+    # one function per subcommand, in the order `pibb-tl --help` lists them
+    _add_train(sub)
+    _add_eval(sub)
+    _add_explain(sub)
+    _add_render(sub)
+    _add_reproduce(sub)
+    _add_export(sub)
+    _add_sweep(sub)
+    return parser
 
+
+def _add_train(sub) -> None:
+    """``pibb-tl train``: learn a task, write the results (and a video)."""
     train = sub.add_parser(
         "train", help="learn DMP parameters for a task and write results, plots (and a video)",
         description="Train TASK with PI^BB. Writes DIR/result.json, DIR/theta.npy, checkpoints, "
@@ -126,11 +138,17 @@ def build_parser() -> argparse.ArgumentParser:
                        help="start PI^BB from the DMP fitted to this demonstration (CSV t, x, y[, z]; "
                        "the same as [dmp] init in the task file)")
 
+
+def _add_eval(sub) -> None:
+    """``pibb-tl eval``: the robustness of a saved result."""
     ev = sub.add_parser("eval", help="robustness of a saved result",
                         description="Run THETA once on TASK and print its robustness as JSON.")
     ev.add_argument("task", metavar="TASK")
     ev.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
 
+
+def _add_explain(sub) -> None:
+    """``pibb-tl explain``: why a saved result fails or only just holds, and where."""
     ex = sub.add_parser("explain", help="say why a saved result fails (or only just holds), and where",
                         description="Run THETA once on TASK, print the binding part of the formula and "
                         "where it binds (and tracking problems of the UR5e), and draw it on a trajectory plot.")
@@ -139,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", type=Path, default=None,
                     help="plot to write (default: explain.png beside the theta file)")
 
+
+def _add_render(sub) -> None:
+    """``pibb-tl render``: a video of a saved result."""
     render = sub.add_parser("render", help="render a video of a saved result")
     render.add_argument("task", metavar="TASK")
     render.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
@@ -147,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--camera", choices=_CAMERAS, default=None,
                         help="camera (UR5e tasks): task_cam, a 3/4 view (default), front_cam, top_cam, straight down")
 
+
+def _add_reproduce(sub) -> None:
+    """``pibb-tl reproduce``: the paper's 2-D cases over many seeds."""
     rep = sub.add_parser("reproduce", help="reproduce the paper's 2-D cases over many seeds",
                          description="Train case 1 (wTLTL and conventional cost) and both case 2 variants "
                          "(paper and reliable method) with PI^BB and CMA-ES for seeds 0..N-1; write "
@@ -160,13 +184,17 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--address", default=None,
                      help="with --ray: a Ray cluster (default RAY_ADDRESS, else a local Ray)")
 
+
+def _add_export(sub) -> None:
+    """``pibb-tl export``: a learned UR5e motion for a real robot."""
     exp = sub.add_parser(
         "export", help="write a learned UR5e motion for a real robot (joints + end-effector poses)",
-        description="Run THETA once on the simulated UR5e and write the executed joint trajectory (time, 6 "
-        "joint positions, velocities, accelerations) and the flange poses at the control rate to "
-        "DIR/trajectory.csv and DIR/trajectory.json, units in the headers. Refuses (exit 2, nothing written) "
-        "a motion over the UR5e's joint position, speed or torque limits, or that touched an obstacle in "
-        "simulation, unless --force. See docs/export.md before running it on a robot.",
+        # argparse folds the white space of a description
+        description="""Run THETA once on the simulated UR5e and write the executed joint trajectory (time,
+        6 joint positions, velocities, accelerations) and the flange poses at the control rate to
+        DIR/trajectory.csv and DIR/trajectory.json, units in the headers. Refuses (exit 2, nothing
+        written) a motion over the UR5e's joint position, speed or torque limits, or that touched an
+        obstacle in simulation, unless --force. See docs/export.md before running it on a robot.""",
     )
     exp.add_argument("task", metavar="TASK", help="a UR5e task (built-in name or task file)")
     exp.add_argument("--theta", type=Path, required=True, help="a theta.npy written by train")
@@ -180,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="length of the tail after the learned motion in which the DMP, its forcing off, comes "
                      "to rest at the goal (default: until at rest; 0: none, refused if the motion ends moving)")
 
+
+def _add_sweep(sub) -> None:
+    """``pibb-tl sweep``: every combination of tasks, seeds, settings and weights on Ray."""
     sw = sub.add_parser(
         "sweep", help="train every combination of tasks, seeds, settings and weights on Ray",
         description="One `train` per combination of TASKs, --seeds, --set values and --weights, each a Ray "
@@ -204,7 +235,6 @@ def build_parser() -> argparse.ArgumentParser:
                     "e.g. '{\"py_modules\": [\"dist/pibb_tl-0.1.0-py3-none-any.whl\"]}' (docs/sweeps.md)")
     sw.add_argument("--out", type=Path, default=Path("runs") / "sweep", help="output folder (default runs/sweep)")
     sw.add_argument("--quiet", action="store_true", help="no line per finished run")
-    return parser
 
 
 def _first_line(exc: BaseException) -> str:

@@ -36,15 +36,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pibb_tl.cli._args import (
-    EXIT_BAD_INPUT,
-    EXIT_BROKEN_PIPE,
-    EXIT_INTERRUPTED,
-    EXIT_NOT_SATISFIED,
-    EXIT_SATISFIED,
-    BadInput,
-    build_parser,
-    load_theta,
-    video_target,
+    EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_NOT_SATISFIED, EXIT_SATISFIED, BadInput,
+    build_parser, load_theta, video_target,
 )
 from pibb_tl.errors import PibbTlError
 
@@ -150,7 +143,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
         paths = save_result(result, out)
         if args.video:
-            camera = {"camera": args.camera} if args.camera and task.robot == "ur5e" else {}
+            camera = {"camera": args.camera} if args.camera and task.robot_spec.simulated else {}
             paths["video"] = record_video(task, result.theta, out / "video.mp4", **camera)
         paths.update(write_report(result, out, video=paths.get("video")))  # report.html, training_log.csv
     verdict = "satisfied" if result.satisfied else "NOT satisfied"
@@ -235,8 +228,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     theta = load_theta(args.theta, task.n_params)
     video_target(args.out)
     # Only the MuJoCo scene has quality presets; the point environment draws with numpy.
-    env_kwargs = {"render_preset": args.preset} if task.robot == "ur5e" else {}
-    if args.camera and task.robot == "ur5e":
+    env_kwargs = {"render_preset": args.preset} if task.robot_spec.simulated else {}
+    if args.camera and task.robot_spec.simulated:
         env_kwargs["camera"] = args.camera
     path = record_video(task, theta, args.out, **env_kwargs)
     print(path)
@@ -259,7 +252,7 @@ def _cmd_explain(args: argparse.Namespace) -> int:
         print(f"  {finding.message}")
     out = args.out if args.out is not None else args.theta.parent / "explain.png"
     robot = {}
-    if "planned_trajectory" in info and task.robot == "ur5e":
+    if "planned_trajectory" in info and task.robot_spec.simulated:
         from pibb_tl.envs.ur5e_dmp import TRACKING_ERROR_BOUND
 
         robot = {"planned": info["planned_trajectory"], "parts": TRACKING_ERROR_BOUND}
@@ -271,7 +264,7 @@ def _cmd_explain(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``pibb-tl sweep``: every combination on Ray; exit 1 when some run failed."""
-    from pibb_tl.sweep import _sweep as sweep
+    from pibb_tl import sweep
 
     combinations = sweep.plan(args.tasks, args.seeds, sets=args.sets, weights=args.weights, method=args.method)
     records = sweep.run_sweep(combinations, args.out, address=args.address, num_cpus=args.cpus,

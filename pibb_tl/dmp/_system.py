@@ -189,36 +189,18 @@ def build_response(
     Response
     """
     tau, az, bz = duration, alpha_z, beta_z
-    dims, kappa, steps, sub = start.size, centers.size, n_steps, substeps
-    h = dt / sub
-
-    # Augmented system (x, u, du/dt): exp gives the exact first-order-hold map.
-    aug = np.zeros((4, 4))
-    aug[0, 1] = 1.0 / tau
-    aug[1, 0] = -az * bz / tau
-    aug[1, 1] = -az / tau
-    aug[1, 2] = 1.0 / tau
-    aug[2, 3] = 1.0
-    e = expm(aug * h)
-    phi, g0, g1 = e[:2, :2], e[:2, 2], e[:2, 3] / h
-
-    fine_t = np.arange((steps - 1) * sub + 1) * h
+    dims, kappa = start.size, centers.size
+    h = dt / substeps
+    phi, g0, g1 = _hold_map(tau, az, bz, h)
     # Column layout: D unforced columns (x0 = (y0 - g, 0)), then kappa unit
     # forcing columns (x0 = 0, u = basis_i).
+    fine_t = np.arange((n_steps - 1) * substeps + 1) * h
     u = np.zeros((fine_t.size, dims + kappa))
     u[:, dims:] = normalised_basis(np.exp(-alpha_s * fine_t / tau), centers, widths)
-    x = np.zeros((2, dims + kappa))
-    x[0, :dims] = start - goal
-    out_e = np.empty((steps, dims + kappa))
-    out_z = np.empty((steps, dims + kappa))
-    out_e[0], out_z[0] = x[0], x[1]
-    du = np.diff(u, axis=0)
-    for n in range(fine_t.size - 1):
-        x = phi @ x + np.outer(g0, u[n]) + np.outer(g1, du[n])
-        if (n + 1) % sub == 0:
-            k = (n + 1) // sub
-            out_e[k], out_z[k] = x[0], x[1]
-    u_s = u[::sub]
+    x0 = np.zeros((2, dims + kappa))
+    x0[0, :dims] = start - goal
+    out_e, out_z = _integrate(x0, u, phi, g0, g1, n_steps, substeps)
+    u_s = u[::substeps]
     out_v = out_z / tau
     out_a = (-az * bz * out_e - az * out_z + u_s) / tau**2
     # Per-basis gain: 1, or for "length" the inverse peak displacement of
@@ -229,20 +211,64 @@ def build_response(
     out_e[:, dims:] *= gain
     out_v[:, dims:] *= gain
     out_a[:, dims:] *= gain
-
-    p = dims * kappa
-    resp = np.zeros((3, p, steps, dims))
-    for d in range(dims):
-        rows = slice(d * kappa, (d + 1) * kappa)
-        for r, out in enumerate((out_e, out_v, out_a)):
-            resp[r, rows, :, d] = scale[d] * out[:, dims:].T
     result = Response(
         goal[None, :] + out_e[:, :dims],
         out_v[:, :dims].copy(),
         out_a[:, :dims].copy(),
-        *(np.ascontiguousarray(resp[r].reshape(p, steps * dims)) for r in range(3)),
+        *_response_matrices((out_e, out_v, out_a), scale, dims, kappa),
         gain,
     )
     for arr in result[:6]:
         arr.setflags(write=False)
     return result
+
+
+def _hold_map(tau: float, az: float, bz: float, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The exact map of the spring-damper over one substep ``h`` (s) with a first-order-hold input.
+
+    Returns ``phi`` (2, 2), ``g0`` and ``g1`` (2,): ``x' = phi x + g0 u + g1 du``
+    for the state ``x = (y - g, tau dy/dt)``, the input ``u`` and its change ``du``
+    over the substep.
+    """
+    # Augmented system (x, u, du/dt): exp gives the exact first-order-hold map.
+    aug = np.zeros((4, 4))
+    aug[0, 1] = 1.0 / tau
+    aug[1, 0] = -az * bz / tau
+    aug[1, 1] = -az / tau
+    aug[1, 2] = 1.0 / tau
+    aug[2, 3] = 1.0
+    e = expm(aug * h)
+    return e[:2, :2], e[:2, 2], e[:2, 3] / h
+
+
+def _integrate(x: np.ndarray, u: np.ndarray, phi: np.ndarray, g0: np.ndarray, g1: np.ndarray,
+               steps: int, sub: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step every column of the state ``x`` (2, C) through the substeps of ``u`` (N, C).
+
+    Returns the position and scaled-velocity rows ``(steps, C)`` at every
+    ``sub``-th substep, the samples of the trajectory.
+    """
+    out_e = np.empty((steps, x.shape[1]))
+    out_z = np.empty((steps, x.shape[1]))
+    out_e[0], out_z[0] = x[0], x[1]
+    du = np.diff(u, axis=0)
+    for n in range(u.shape[0] - 1):
+        x = phi @ x + np.outer(g0, u[n]) + np.outer(g1, du[n])
+        if (n + 1) % sub == 0:
+            k = (n + 1) // sub
+            out_e[k], out_z[k] = x[0], x[1]
+    return out_e, out_z
+
+
+def _response_matrices(outs: tuple[np.ndarray, ...], scale: np.ndarray, dims: int,
+                       kappa: int) -> list[np.ndarray]:
+    """The response matrices ``(P, T * D)`` of position, velocity and acceleration from the unit-forcing
+    columns of ``outs`` (each ``(T, D + kappa)``), each dimension's weights scaled by its ``scale``."""
+    steps = outs[0].shape[0]
+    p = dims * kappa
+    resp = np.zeros((3, p, steps, dims))
+    for d in range(dims):
+        rows = slice(d * kappa, (d + 1) * kappa)
+        for r, out in enumerate(outs):
+            resp[r, rows, :, d] = scale[d] * out[:, dims:].T
+    return [np.ascontiguousarray(resp[r].reshape(p, steps * dims)) for r in range(3)]

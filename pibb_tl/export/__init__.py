@@ -6,25 +6,12 @@ from __future__ import annotations
 
 from ._export import ExportReport, RESTING_SPEED, RETIME_FACTORS, export
 from ._files import (
-    CSV_NAME,
-    DERIVATIVES,
-    GRIPPER_COLUMN,
-    JSON_NAME,
-    MAX_CSV_BYTES,
-    read_export_csv,
-    write_export,
+    CSV_NAME, DERIVATIVES, GRIPPER_COLUMN, JSON_NAME, MAX_CSV_BYTES, read_export_csv, write_export,
 )
 from ._limits import ExportRefused, JointLimits, UR5E_LIMITS, Violation, check_limits, peaks
 from ._motion import (
-    ExportedTrajectory,
-    JOINT_NAMES,
-    SETTLE_MAX_S,
-    SETTLE_TOL,
-    executed_trajectory,
-    joint_derivatives,
-    joint_torques,
-    replay_ee_positions,
-    settling_tail,
+    ExportedTrajectory, JOINT_NAMES, SETTLE_MAX_S, SETTLE_TOL, executed_trajectory, joint_derivatives,
+    joint_torques, replay_ee_positions, settling_tail,
 )
 
 __all__ = [

@@ -66,26 +66,9 @@ from typing import Any
 
 import numpy as np
 
-from pibb_tl.export._files import (
-    CSV_NAME,
-    DERIVATIVES,
-    GRIPPER_COLUMN,
-    JSON_NAME,
-    read_export_csv,
-    write_export,
-)
+from pibb_tl.export._files import CSV_NAME, JSON_NAME, write_export
 from pibb_tl.export._limits import UR5E_LIMITS, ExportRefused, JointLimits, Violation, check_limits, peaks
-from pibb_tl.export._motion import (
-    JOINT_NAMES,
-    SETTLE_MAX_S,
-    SETTLE_TOL,
-    ExportedTrajectory,
-    executed_trajectory,
-    joint_derivatives,
-    joint_torques,
-    replay_ee_positions,
-    settling_tail,
-)
+from pibb_tl.export._motion import SETTLE_MAX_S, ExportedTrajectory, executed_trajectory, replay_ee_positions
 from pibb_tl.files import folder_lock, refuse_link
 from pibb_tl.errors import PibbTlError
 from pibb_tl.training import check_out_dir

@@ -227,9 +227,6 @@ def executed_trajectory(task: Any, theta: np.ndarray, *,
         (``export_contacts``, ``export_table_contacts``, ``export_ik_failures``,
         ``export_tracking_error_max``, ``export_ee_positions``).
     """
-    import mujoco
-
-    from pibb_tl.envs import grasp
     from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
 
     theta = np.asarray(theta, dtype=float)
@@ -243,34 +240,13 @@ def executed_trajectory(task: Any, theta: np.ndarray, *,
         planned = task.dmp.positions(action.astype(float))
         tail = settling_tail(task.dmp, action.astype(float), seconds=settle) if settle != 0 else \
             np.empty((0, task.dimension))
-
-        def lift(Y: np.ndarray) -> np.ndarray:  # the environment's lift of a planar task (UR5eDMPEnv docstring)
-            if task.dimension == 3:
-                return np.asarray(Y, dtype=float)
-            return np.column_stack([Y, np.full(len(Y), task.plane_height)])
-
-        # The episode's targets: the DMP path with the primitives the environment inserts.
-        objects = grasp.task_objects(task)
-        targets, gripper, phases = lift(planned), None, {}
-        if objects is not None:
-            sched = grasp.schedule(targets, objects, task.dt, grasp.pinch_offset(env.model))
-            targets, gripper, phases = sched.points, sched.gripper, dict(sched.phases)
-        path = np.concatenate([targets, lift(tail)])
-        extra = None
-        if gripper is not None:
-            gripper = np.concatenate([gripper, np.full(len(tail), gripper[-1] if len(gripper) else grasp.OPEN)])
-            extra = {grasp.GRIPPER_ACTUATOR: gripper}
+        targets, gripper, phases, path, extra, tcp = _exported_path(task, env, planned, tail)
         env.reset(seed=0)
         res = env.tracker.track(path, extra_controls=extra)
         q = np.asarray(res.joint_positions, dtype=float)
-        quats = np.empty((q.shape[0], 4))
-        rotvecs = np.empty((q.shape[0], 3))
-        for t, qt in enumerate(q):
-            mujoco.mju_mat2Quat(quats[t], env.tracker.site_rotation(qt).reshape(9))
-            mujoco.mju_quat2Vel(rotvecs[t], quats[t], 1.0)
+        quats, rotvecs = _flange_rotations(env.tracker, q)
         qd, qdd = joint_derivatives(q, task.dt)
         tau = joint_torques(env.model, env.tracker.qadr, env.tracker.vadr, q, qd, qdd)
-        tcp = grasp.pinch_offset(env.model) if objects is not None else 0.0
     finally:
         env.close()
     # How far the flange travels from the goal while coming to rest (task coordinates, planned).
@@ -288,6 +264,48 @@ def executed_trajectory(task: Any, theta: np.ndarray, *,
     traj = ExportedTrajectory(times, q, qd, qdd, np.asarray(res.ee_positions, dtype=float), quats, rotvecs, tau,
                               gripper)
     return traj, info
+
+
+def _exported_path(task: Any, env: Any, planned: np.ndarray, tail: np.ndarray) -> tuple:
+    """The flange targets of the exported motion: the episode's, then the settling tail, lifted to 3-D.
+
+    Returns ``targets`` (the episode's: the DMP path with the grasp and place
+    primitives the environment inserts), ``gripper`` (the command of every
+    step, or None without a gripper), ``phases``, ``path`` (targets and tail),
+    the tracker's ``extra`` controls and the TCP offset (m).
+    """
+    from pibb_tl.envs import grasp
+
+    def lift(Y: np.ndarray) -> np.ndarray:  # the environment's lift of a planar task (UR5eDMPEnv docstring)
+        if task.dimension == 3:
+            return np.asarray(Y, dtype=float)
+        return np.column_stack([Y, np.full(len(Y), task.plane_height)])
+
+    objects = grasp.task_objects(task)
+    targets, gripper, phases = lift(planned), None, {}
+    if objects is not None:
+        sched = grasp.schedule(targets, objects, task.dt, grasp.pinch_offset(env.model))
+        targets, gripper, phases = sched.points, sched.gripper, dict(sched.phases)
+    path = np.concatenate([targets, lift(tail)])
+    extra = None
+    if gripper is not None:
+        gripper = np.concatenate([gripper, np.full(len(tail), gripper[-1] if len(gripper) else grasp.OPEN)])
+        extra = {grasp.GRIPPER_ACTUATOR: gripper}
+    tcp = grasp.pinch_offset(env.model) if objects is not None else 0.0
+    return targets, gripper, phases, path, extra, tcp
+
+
+def _flange_rotations(tracker: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The flange's orientation at each joint configuration of ``q`` (N, 6): quaternions (N, 4), rotation
+    vectors (N, 3, rad)."""
+    import mujoco
+
+    quats = np.empty((q.shape[0], 4))
+    rotvecs = np.empty((q.shape[0], 3))
+    for t, qt in enumerate(q):
+        mujoco.mju_mat2Quat(quats[t], tracker.site_rotation(qt).reshape(9))
+        mujoco.mju_quat2Vel(rotvecs[t], quats[t], 1.0)
+    return quats, rotvecs
 
 
 def _tail_in_table(res: Any, n: int) -> int:

@@ -16,22 +16,8 @@ from pibb_tl.logic.parser import FormulaSyntaxError, parse
 from pibb_tl.logic.robustness import DEFAULT_K1, DEFAULT_K2, DEFAULT_RHO_MAX, compile_formula
 from pibb_tl.logic._formula import MAX_WEIGHT, MIN_WEIGHT, Formula, Interval, is_valid_name
 from pibb_tl.logic.syntax import (
-    Always,
-    And,
-    Atom,
-    Bottom,
-    Compare,
-    Coord,
-    Dist,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Top,
-    Until,
+    Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Implies, Not, Or, Release, Then, ThenDual,
+    Top, Until,
 )
 
 __all__ = [

@@ -21,20 +21,7 @@ from pibb_tl.logic import _exact, _smooth, _windows
 from pibb_tl.errors import PibbTlError
 from pibb_tl.regions import Box, Cylinder, Sphere
 from pibb_tl.logic.syntax import (
-    Always,
-    And,
-    Atom,
-    Bottom,
-    Compare,
-    Coord,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Top,
+    Always, And, Atom, Bottom, Compare, Coord, Eventually, Implies, Not, Or, Release, Then, ThenDual, Top,
     Until,
 )
 from pibb_tl.logic._formula import Formula

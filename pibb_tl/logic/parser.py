@@ -1,4 +1,4 @@
-"""Text syntax of wTLTL -> :class:`~pibb_tl.logic.syntax.Formula` (grammar: ``docs/grammar.md``).
+"""Text syntax of wTLTL -> :class:`~pibb_tl.logic.Formula` (grammar: ``docs/grammar.md``).
 
 Precedence, loosest first: ``=>`` (right assoc.), ``|``, ``&``, ``U T R D``
 (right assoc.), prefix ``! F G``. A weight ``@w`` follows one operand of
@@ -17,30 +17,12 @@ from typing import Collection
 
 from pibb_tl.errors import PibbTlError
 from pibb_tl.logic._formula import (
-    ERR_BOUND_NEGATIVE,
-    ERR_BOUND_NUMBER,
-    ERR_BOUND_ORDER,
-    is_valid_name,
-    name_error,
+    ERR_BOUND_NEGATIVE, ERR_BOUND_NUMBER, ERR_BOUND_ORDER, is_valid_name, name_error,
 )
 from pibb_tl.logic._formula import MAX_WEIGHT, MIN_WEIGHT, Formula, Interval
 from pibb_tl.logic.syntax import (
-    And,
-    Always,
-    Atom,
-    Bottom,
-    Compare,
-    Coord,
-    Dist,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Top,
-    Until,
+    And, Always, Atom, Bottom, Compare, Coord, Dist, Eventually, Implies, Not, Or, Release, Then, ThenDual,
+    Top, Until,
 )
 
 __all__ = ["parse", "FormulaSyntaxError", "MAX_DEPTH"]

@@ -186,14 +186,7 @@ def compile_formula(
     rho = _parameter(DEFAULT_RHO_MAX if rho_max is None else rho_max, "rho_max")
     k1v = _parameter(DEFAULT_K1 if k1 is None else k1, "k1")
     k2v = _parameter(DEFAULT_K2 if k2 is None else k2, "k2")
-    if dt is not None:
-        try:
-            dtv = float(dt)
-        except (TypeError, ValueError):
-            raise PibbTlError(ERR_DT.format(value=dt)) from None
-        if isinstance(dt, bool) or not (math.isfinite(dtv) and dtv > 0.0):
-            raise PibbTlError(ERR_DT.format(value=dt))
-        dt = dtv
+    dt = _sampling_period(dt)
     bound = _check_regions(formula, regions)
     tree = formula.nnf() if smooth else formula
     comp = Compiler(bound, bool(smooth), k1v, k2v, rho, dt)
@@ -203,12 +196,24 @@ def compile_formula(
         # they only select and negate values, and the constants +-rho_max are inside), so unweighted
         # exact formulas clip once, here, instead of at every predicate.
         out = comp.emit(("clip", out), lambda env, x: env.clip(x), (out,))
-    run = _straight_line(comp.steps[: out + 1])
-    columns = sorted(comp.columns.items())
-    region_dims = sorted(comp.region_dims.items())
+    return _evaluator(comp, _straight_line(comp.steps[: out + 1]), signal)
 
-    rho, reach, planes = comp.rho_max, comp.reach, comp.planes
 
+def _sampling_period(dt: Any) -> float | None:
+    """``dt`` (s) as a float, checked: finite and positive; None stays None."""
+    if dt is None:
+        return None
+    try:
+        dtv = float(dt)
+    except (TypeError, ValueError):
+        raise PibbTlError(ERR_DT.format(value=dt)) from None
+    if isinstance(dt, bool) or not (math.isfinite(dtv) and dtv > 0.0):
+        raise PibbTlError(ERR_DT.format(value=dt))
+    return dtv
+
+
+def _clipper(rho: float) -> Callable[[np.ndarray], np.ndarray]:
+    """The clip of a value to ``[-rho, rho]``."""
     if _uclip is not None:
         lo, hi = np.array(-rho), np.array(rho)  # 0-d arrays: no scalar conversion per call
 
@@ -217,7 +222,15 @@ def compile_formula(
     else:  # pragma: no cover - numpy without the clip ufunc
         def clip(x: np.ndarray) -> np.ndarray:
             return np.minimum(np.maximum(x, -rho), rho)
+    return clip
 
+
+def _evaluator(comp: Compiler, run: Callable[[Env], Any], signal: bool) -> Callable[[np.ndarray], Any]:
+    """The batch evaluator of a compiled tape ``run``: checks ``Y`` against what the tape reads, runs it."""
+    columns = sorted(comp.columns.items())
+    region_dims = sorted(comp.region_dims.items())
+    rho, reach, planes = comp.rho_max, comp.reach, comp.planes
+    clip = _clipper(rho)
     # |predicate value| <= |y| + reach: no clipping while every point's norm is <= rho - reach
     room = rho - reach if math.isfinite(reach) else -1.0
 

@@ -23,27 +23,13 @@ import numpy as np
 
 from pibb_tl.errors import PibbTlError
 from pibb_tl.logic._formula import (
-    MAX_WEIGHT,
-    MIN_WEIGHT,
-    OPERATOR_LETTERS,
-    P_AND,
-    P_BINARY,
-    P_IMPLIES,
-    P_OR,
-    P_UNARY,
-    RESERVED_WORDS,
-    Formula,
-    Interval,
-    check_weight,
-    fmt_number,
-    is_valid_name,
+    P_AND, P_BINARY, P_IMPLIES, P_OR, P_UNARY, Formula, Interval, check_weight, fmt_number, is_valid_name,
     name_error,
 )
 
 __all__ = [
-    "Formula", "Interval", "Top", "Bottom", "Atom", "Coord", "Dist", "Compare", "Not", "And", "Or",
+    "Top", "Bottom", "Atom", "Coord", "Dist", "Compare", "Not", "And", "Or",
     "Implies", "Eventually", "Always", "Until", "Then", "Release", "ThenDual",
-    "RESERVED_WORDS", "OPERATOR_LETTERS", "MIN_WEIGHT", "MAX_WEIGHT", "is_valid_name", "check_weight",
 ]
 
 COORDINATES = ("x", "y", "z")

@@ -8,14 +8,7 @@ from __future__ import annotations
 from ._baselines import SignedDistance, conventional_cost, optimize_cmaes
 from ._checkpoint import CheckpointError, FORMAT, PIBBState, VERSION, check_resumable, read, write
 from ._driver import (
-    AskTell,
-    CostFunction,
-    CostFunctionError,
-    PIBBHistory,
-    PIBBResult,
-    StopRules,
-    drive,
-    evaluate_costs,
+    AskTell, CostFunction, CostFunctionError, PIBBHistory, PIBBResult, StopRules, drive, evaluate_costs,
     trailing_below,
 )
 from ._pibb import PIBB

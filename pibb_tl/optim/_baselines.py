@@ -16,7 +16,13 @@ knows nothing of the order in which targets are visited.
 
 ``optimize_cmaes`` runs CMA-ES (Hansen 2001) from the optional ``cma``
 package on the same batch cost function as :class:`pibb_tl.optim.PIBB` and
-returns the same :class:`pibb_tl.optim.PIBBResult`.
+returns the same :class:`pibb_tl.optim.PIBBResult`. pycma receives
+``seed + 1`` (it reads 0 as "use the clock"), and its draws come from a
+private copy of numpy's global RNG (:class:`_IsolatedGlobalRNG`), so the
+caller's ``np.random`` state is neither used nor changed. The result's
+``history.eigenvalues`` are those of ``sigma^2 C``; its ``stop_reason`` is
+``"converged"``, ``"max_updates"``, ``"max_rollouts"``, ``"callback"``, or
+``"cma:<criteria>"`` when pycma stops by itself.
 
 References
 ----------
@@ -179,19 +185,11 @@ def optimize_cmaes(
         ``lambda_init * I`` with ``lambda_init = 0.05``.
     popsize : int, default 20
         Samples per generation (PI^BB's ``M``).
-    max_updates : int, default 100
-        Maximum generations.
-    max_rollouts : int, optional
-        Maximum cost evaluations; a generation (``popsize + 1``) is only
-        started if it fits.
+    max_updates, max_rollouts, tol, converge_updates
+        The budgets and the convergence test of :meth:`pibb_tl.optim.PIBB.optimize`,
+        in generations (of ``popsize + 1`` cost evaluations each).
     seed : int, default 0
-        Seed; pycma receives ``seed + 1`` (pycma reads 0 as "use the clock").
-        pycma's draws come from a private copy of numpy's global RNG, so the
-        caller's ``np.random`` state is neither used nor changed.
-    tol : float, default 0.0
-        Converged when the mean's cost is ``<= tol`` for ``converge_updates``
-        consecutive generations.
-    converge_updates : int, default 1
+        Seed (the module docstring says how pycma gets it).
     progress : bool, default True
         tqdm bar on stderr (generation, best cost, mean cost).
     callback : callable, optional
@@ -203,9 +201,7 @@ def optimize_cmaes(
     Returns
     -------
     PIBBResult
-        ``history.eigenvalues`` are those of ``sigma^2 C``. ``stop_reason``
-        is ``"converged"``, ``"max_updates"``, ``"max_rollouts"``,
-        ``"callback"``, or ``"cma:<criteria>"`` when pycma stops by itself.
+        As PI^BB's (the module docstring has CMA-ES's stop reasons).
 
     Raises
     ------
@@ -219,17 +215,8 @@ def optimize_cmaes(
         import cma
     except ImportError as exc:
         raise ImportError(ERR_NO_CMA) from exc
-    for name, value, low in (("n_params", n_params, 1), ("popsize", popsize, 2), ("max_updates", max_updates, 0),
-                             ("converge_updates", converge_updates, 1), ("seed", seed, 0)):
-        _validate.integer(value, name, minimum=low)
-    if max_rollouts is not None:
-        _validate.integer(max_rollouts, "max_rollouts", minimum=0)
-    s0 = _validate.number(sigma0, "sigma0", positive=True)
-    tol_f = _validate.number(tol, "tol", finite=False)
-    x0 = np.zeros(n_params) if theta_init is None else np.asarray(theta_init, dtype=float)
-    if x0.shape != (n_params,) or not np.isfinite(x0).all():
-        raise ValueError(ERR_X0.format(n=n_params, shape=np.shape(theta_init)))
-
+    s0, tol_f, x0 = _checked_arguments(n_params, popsize, max_updates, max_rollouts, converge_updates, seed,
+                                       sigma0, tol, theta_init)
     rules = StopRules(max_updates, max_rollouts, converge_updates, tol_f)
     opts: dict[str, Any] = dict(options or {})
     opts.update(
@@ -241,6 +228,11 @@ def optimize_cmaes(
         callback=None if callback is None else (lambda o: callback(o.history)),
         description="CMA-ES generation", unit="gen", step="generation",
     )
+    return _result(opt, rules, reason)
+
+
+def _result(opt: _CMAESAskTell, rules: StopRules, reason: str) -> PIBBResult:
+    """What a finished CMA-ES run returns: its mean, its figures and its history."""
     history = opt.history
     return PIBBResult(
         theta=opt.mean,
@@ -254,6 +246,23 @@ def optimize_cmaes(
         best_cost=opt.best_cost,
         stop_reason=reason,
     )
+
+
+def _checked_arguments(n_params: int, popsize: int, max_updates: int, max_rollouts: int | None,
+                       converge_updates: int, seed: int, sigma0: float, tol: float,
+                       theta_init: ArrayLike | None) -> tuple[float, float, np.ndarray]:
+    """:func:`optimize_cmaes`'s arguments checked: the step size, the tolerance and the initial mean."""
+    for name, value, low in (("n_params", n_params, 1), ("popsize", popsize, 2), ("max_updates", max_updates, 0),
+                             ("converge_updates", converge_updates, 1), ("seed", seed, 0)):
+        _validate.integer(value, name, minimum=low)
+    if max_rollouts is not None:
+        _validate.integer(max_rollouts, "max_rollouts", minimum=0)
+    s0 = _validate.number(sigma0, "sigma0", positive=True)
+    tol_f = _validate.number(tol, "tol", finite=False)
+    x0 = np.zeros(n_params) if theta_init is None else np.asarray(theta_init, dtype=float)
+    if x0.shape != (n_params,) or not np.isfinite(x0).all():
+        raise ValueError(ERR_X0.format(n=n_params, shape=np.shape(theta_init)))
+    return s0, tol_f, x0
 
 
 class _CMAESAskTell:

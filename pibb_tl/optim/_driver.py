@@ -285,17 +285,15 @@ def drive(
         samples and once with the new mean ``(1, P)``.
     rules : StopRules
     save : callable, optional
-        ``save(opt)`` writes a checkpoint: every ``checkpoint_every``
+        ``save(opt)`` writes a checkpoint: every ``checkpoint_every`` (int)
         updates (before the callback sees the update), at the end with the
         stop reason, and after an exception, rolled back to the last
         completed update.
-    checkpoint_every : int
     progress : bool
         tqdm bar on stderr (update, best cost, mean cost).
     callback : callable, optional
         ``callback(opt)`` after every update; a true value stops the run with
-        reason ``callback_reason``.
-    callback_reason : str
+        reason ``callback_reason`` (str).
     description, unit : str
         The progress bar's label and unit.
     step : str
@@ -312,51 +310,78 @@ def drive(
     _validate.integer(checkpoint_every, "checkpoint_every", minimum=1)
     if opt.stop_reason:
         return opt.stop_reason
-
-    from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
-
-    bar = tqdm(total=rules.max_updates, initial=min(opt.updates, rules.max_updates), desc=description,
-               unit=unit, file=sys.stderr, disable=not progress, dynamic_ncols=True)
-    t_start = time.perf_counter()
-    wall_before = opt.wall_time_s
-    reason = ""
+    bar = _progress_bar(opt, rules, description, unit, progress)
+    clock = _Clock(opt)
     # A checkpoint is written before the callback sees its update, so the
     # callback is asked again about a resumed state (it reads only that state).
-    if resumed and opt.updates > 0 and callback is not None and callback(opt):
-        reason = callback_reason
-    reason = reason or rules.reason(opt) or opt.own_stop()
+    reason = _stop_reason(opt, rules, callback if resumed and opt.updates > 0 else None, callback_reason)
     snapshot: Any = None
     try:
         while not reason:
-            update = opt.updates + 1
             snapshot = opt.snapshot() if save is not None else None
-            thetas = opt.ask()
-            mean = opt.tell(thetas, evaluate_costs(cost_fn, thetas, update, step=step))
-            mean_cost = float(evaluate_costs(cost_fn, mean[None, :], update, step=step)[0])
-            opt.set_mean_cost(mean_cost)
+            mean_cost = _update(opt, cost_fn, step)
             snapshot = None
-            opt.wall_time_s = wall_before + (time.perf_counter() - t_start)
+            clock.stamp()
             bar.update(1)
             bar.set_postfix(best=f"{opt.best_cost:.4g}", mean=f"{mean_cost:.4g}", refresh=False)
             if save is not None and opt.updates % checkpoint_every == 0:
                 save(opt)
-            if callback is not None and callback(opt):
-                reason = callback_reason
-            reason = reason or rules.reason(opt) or opt.own_stop()
+            reason = _stop_reason(opt, rules, callback, callback_reason)
     except BaseException:
-        if snapshot is not None:
-            # Undo the half-done update (its random draws included), so the
-            # saved state is the last completed update and a resume replays it.
-            opt.restore(snapshot)
-        opt.wall_time_s = wall_before + (time.perf_counter() - t_start)
-        if save is not None:
-            save(opt)
+        _save_interrupted(opt, snapshot, clock, save)
         raise
     finally:
         bar.close()
     # The reason is saved with the final state: a finished state is never extended.
-    opt.wall_time_s = wall_before + (time.perf_counter() - t_start)
+    clock.stamp()
     opt.stop_reason = reason
     if save is not None:
         save(opt)
     return reason
+
+
+def _update(opt: AskTell, cost_fn: CostFunction, step: str) -> float:
+    """One update of ``opt``: its samples' costs told, its new mean's cost measured and returned."""
+    update = opt.updates + 1
+    thetas = opt.ask()
+    mean = opt.tell(thetas, evaluate_costs(cost_fn, thetas, update, step=step))
+    mean_cost = float(evaluate_costs(cost_fn, mean[None, :], update, step=step)[0])
+    opt.set_mean_cost(mean_cost)
+    return mean_cost
+
+
+def _stop_reason(opt: AskTell, rules: StopRules, callback: Callable[[AskTell], bool | None] | None,
+                 callback_reason: str) -> str:
+    """Why ``opt`` stops now ("" to go on): the callback first, then the rules, then the optimiser's own."""
+    if callback is not None and callback(opt):
+        return callback_reason
+    return rules.reason(opt) or opt.own_stop()
+
+
+def _progress_bar(opt: AskTell, rules: StopRules, description: str, unit: str, progress: bool):
+    """The tqdm bar of a run on stderr (disabled without ``progress``), started at ``opt``'s update."""
+    from tqdm import tqdm  # not tqdm.auto: it imports asyncio (~50 ms)
+
+    return tqdm(total=rules.max_updates, initial=min(opt.updates, rules.max_updates), desc=description,
+                unit=unit, file=sys.stderr, disable=not progress, dynamic_ncols=True)
+
+
+class _Clock:
+    """``opt.wall_time_s``: the time of its earlier sessions (a resume's) plus this one's."""
+
+    def __init__(self, opt: AskTell) -> None:
+        self.opt, self.start, self.before = opt, time.perf_counter(), opt.wall_time_s
+
+    def stamp(self) -> None:
+        self.opt.wall_time_s = self.before + (time.perf_counter() - self.start)
+
+
+def _save_interrupted(opt: AskTell, snapshot: Any, clock: _Clock, save: Callable[[AskTell], None] | None) -> None:
+    """After an exception: ``opt`` rolled back to its last completed update, checkpointed."""
+    if snapshot is not None:
+        # Undo the half-done update (its random draws included), so the
+        # saved state is the last completed update and a resume replays it.
+        opt.restore(snapshot)
+    clock.stamp()
+    if save is not None:
+        save(opt)

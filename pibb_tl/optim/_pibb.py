@@ -28,16 +28,8 @@ from numpy.typing import ArrayLike
 from pibb_tl import validate as _validate
 from pibb_tl.optim import _checkpoint as _checkpoint
 from pibb_tl.optim._checkpoint import CheckpointError
-from pibb_tl.optim._driver import (
-    CostFunction,
-    PIBBHistory,
-    PIBBResult,
-    StopRules,
-    drive,
-    evaluate_costs,
-    trailing_below,
-)
-from pibb_tl.optim._update import PIBBConfig, boundcovar, pibb_update, pibb_weights
+from pibb_tl.optim._driver import CostFunction, PIBBHistory, PIBBResult, StopRules, drive, trailing_below
+from pibb_tl.optim._update import PIBBConfig, pibb_update
 
 __all__ = [
     "PIBB",

@@ -209,12 +209,12 @@ class PIBBConfig:
         """The config from the keys of ``values`` that name a hyperparameter (others are ignored).
 
         ``values`` is a mapping (a task's ``[pibb]`` table) or an object with
-        these attributes (:class:`pibb_tl.training.TrainSettings`); missing
-        ones keep their defaults.
+        these attributes; missing ones keep their defaults.
         """
         if not isinstance(values, Mapping):
             values = {k: getattr(values, k) for k in cls.names() if hasattr(values, k)}
         return cls(**{k: values[k] for k in cls.names() if k in values})
 
     def to_dict(self) -> dict[str, Any]:
+        """The hyperparameters by name (the keyword arguments of :class:`pibb_tl.optim.PIBB`)."""
         return dataclasses.asdict(self)

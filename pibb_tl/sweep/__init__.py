@@ -6,15 +6,7 @@ worker (``_worker``) and the report (``_report``).
 from __future__ import annotations
 
 from ._args import SweepError, parse_set, parse_weights, reweight
-from ._ray import (
-    RAY_MISSING,
-    check_cpus_per_run,
-    ray_map,
-    remote_function,
-    require_ray,
-    run_threads,
-    runtime_env_of,
-)
+from ._ray import RAY_MISSING, check_cpus_per_run, ray_map, remote_function, require_ray, run_threads, runtime_env_of
 from ._report import summarise, write_report, write_tables
 from ._sweep import Combination, RunRecord, completed, plan, run_sweep
 from ._worker import Runner, train_and_save

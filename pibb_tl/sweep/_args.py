@@ -11,7 +11,7 @@ from pibb_tl.logic import MAX_WEIGHT, MIN_WEIGHT, Formula
 from pibb_tl.logic.syntax import And, Or
 from pibb_tl.task import Task
 
-__all__ = ["SweepError", "parse_set", "parse_weights", "reweight"]
+__all__ = ["SweepError", "parse_set", "parse_weights", "reweight", "set_key"]
 
 #: Keys that a sweep sets in its own way, never through ``--set``.
 _RESERVED_SET_KEYS = {"pibb.seed": "use --seeds", "name": "a combination keeps its task's name"}
@@ -140,7 +140,8 @@ def reweight(formula: Formula, name: str, weight: float) -> tuple[Formula, int]:
     return formula.replace(visit), changed
 
 
-def _set_key(data: dict[str, Any], key: str, value: Any, task: Task) -> None:
+def set_key(data: dict[str, Any], key: str, value: Any, task: Task) -> None:
+    """Set the task-file key ``key`` (dotted: ``pibb.lambda_init``) of the task table ``data`` to ``value``."""
     *sections, last = key.split(".")
     if sections and sections[0] in ("regions", "obstacles") and len(sections) > 1:
         # A --set changes a task; it does not add regions (that is a new task file).

@@ -28,8 +28,8 @@ from typing import Any
 
 from pibb_tl.sweep._args import SweepError
 
-__all__ = ["RAY_MISSING", "check_cpus_per_run", "ray_map", "remote_function", "require_ray", "runtime_env_of",
-           "run_threads"]
+__all__ = ["RAY_MISSING", "check_cpus_per_run", "connect", "node_id", "ray_map", "ray_target", "remote_function",
+           "require_ray", "runtime_env_of", "run_threads"]
 
 RAY_MISSING = "Ray is not installed; sweeps need the optional extra: pip install 'pibb-tl[sweep]'"
 
@@ -43,7 +43,7 @@ def require_ray():
     return ray
 
 
-def _connect(address: str | None, num_cpus: int | None, runtime_env: Mapping[str, Any] | None = None) -> bool:
+def connect(address: str | None, num_cpus: int | None, runtime_env: Mapping[str, Any] | None = None) -> bool:
     """Attach to Ray; returns whether this call started the connection (and must end it).
 
     An already initialised Ray (a test's, a notebook's) is used as it is (a
@@ -58,7 +58,7 @@ def _connect(address: str | None, num_cpus: int | None, runtime_env: Mapping[str
             raise SweepError("--runtime-env: Ray is already initialised in this process; give the runtime_env to "
                              "its ray.init instead")
         return False
-    target = _target(address, num_cpus)
+    target = ray_target(address, num_cpus)
     where = "--address" if address else "RAY_ADDRESS"
     kwargs: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": True}
     if runtime_env:
@@ -75,7 +75,7 @@ def _connect(address: str | None, num_cpus: int | None, runtime_env: Mapping[str
     return True
 
 
-def _target(address: str | None, num_cpus: int | None) -> str:
+def ray_target(address: str | None, num_cpus: int | None) -> str:
     """Where Ray runs (``"local"`` or a cluster address), the CPUs checked: all before Ray starts."""
     if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1):
         # 0 would leave every task waiting for a CPU for ever (Ray's autoscaler waits).
@@ -103,7 +103,8 @@ def _check_reachable(target: str, where: str) -> None:
                          "with `ray start --head` (docs/sweeps.md)") from None
 
 
-def _node_id() -> str:
+def node_id() -> str:
+    """The Ray node this process runs on (the driver compares it with a worker's)."""
     return require_ray().get_runtime_context().get_node_id()
 
 
@@ -211,7 +212,7 @@ def ray_map(calls: Sequence[Callable[[], Any]], *, address: str | None = None, n
     """
     ray = require_ray()
     cpus_per_call = check_cpus_per_run(cpus_per_call, address, num_cpus, option="cpus_per_call")
-    started = _connect(address, num_cpus, runtime_env_of(runtime_env))
+    started = connect(address, num_cpus, runtime_env_of(runtime_env))
     try:
         remote = remote_function(_call, cpus_per_call)
         return ray.get([remote.remote(c) for c in calls])

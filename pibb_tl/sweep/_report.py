@@ -8,14 +8,32 @@ import statistics
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from pibb_tl.files import atomic_write
 
-if TYPE_CHECKING:
-    from pibb_tl.sweep._sweep import RunRecord
+__all__ = ["ReportedRun", "summarise", "write_report", "write_tables"]
 
-__all__ = ["summarise", "write_report", "write_tables"]
+
+class _Grouped(Protocol):
+    @property
+    def group(self) -> str: ...
+
+
+class ReportedRun(Protocol):
+    """What the report reads of a run (the sweep's :class:`pibb_tl.sweep.RunRecord` is one).
+
+    A protocol rather than the sweep's class, so that the report does not
+    import the sweep that imports it.
+    """
+
+    @property
+    def combination(self) -> _Grouped: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def summary(self) -> dict[str, Any] | None: ...
+    def row(self) -> dict[str, Any]: ...
 
 
 _RUN_COLUMNS = ("task", "settings", "weights", "method", "seed", "status", "satisfied", "robustness", "route",
@@ -24,9 +42,9 @@ _SUMMARY_COLUMNS = ("group", "runs", "failed", "satisfied", "satisfied_rate", "r
                     "median_rollouts", "median_wall_time_s", "total_wall_time_s")
 
 
-def summarise(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
+def summarise(records: Sequence[ReportedRun]) -> list[dict[str, Any]]:
     """One row per group (a combination less its seed), then one for the whole sweep."""
-    groups: dict[str, list[RunRecord]] = {}
+    groups: dict[str, list[ReportedRun]] = {}
     for r in records:
         groups.setdefault(r.combination.group, []).append(r)
     rows = [_aggregate(name, group) for name, group in groups.items()]
@@ -35,7 +53,7 @@ def summarise(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     return rows
 
 
-def _aggregate(name: str, group: Sequence[RunRecord]) -> dict[str, Any]:
+def _aggregate(name: str, group: Sequence[ReportedRun]) -> dict[str, Any]:
     ok = [r.summary for r in group if r.summary is not None]
     routes = Counter("-".join(s.get("route", [])) or "(none)" for s in ok)
 
@@ -63,7 +81,7 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Iterable[Mapping[str, A
     atomic_write(path, lambda fh: fh.write(text))
 
 
-def write_tables(records: Sequence[RunRecord], out: Path) -> None:
+def write_tables(records: Sequence[ReportedRun], out: Path) -> None:
     """Write ``results.csv`` (one row per run) and ``summary.csv`` (one per group, and \"all\")."""
     _write_csv(out / "results.csv", _RUN_COLUMNS, (r.row() for r in records))
     _write_csv(out / "summary.csv", _SUMMARY_COLUMNS, summarise(records))
@@ -77,7 +95,7 @@ def _cell(value: Any, spec: str = "") -> str:
     return str(value).replace("|", "\\|")
 
 
-def write_report(records: Sequence[RunRecord], out: Path, elapsed: float) -> list[Path]:
+def write_report(records: Sequence[ReportedRun], out: Path, elapsed: float) -> list[Path]:
     """Write the tables, the figures and ``results.md``; returns the figures' paths."""
     write_tables(records, out)
     figures = _figures(records, out)
@@ -85,7 +103,7 @@ def write_report(records: Sequence[RunRecord], out: Path, elapsed: float) -> lis
     return figures
 
 
-def _write_markdown(records: Sequence[RunRecord], out: Path, figures: Sequence[Path], elapsed: float) -> None:
+def _write_markdown(records: Sequence[ReportedRun], out: Path, figures: Sequence[Path], elapsed: float) -> None:
     rows = summarise(records)
     lines = [
         "# Sweep",
@@ -125,14 +143,14 @@ def _write_markdown(records: Sequence[RunRecord], out: Path, figures: Sequence[P
     atomic_write(out / "results.md", lambda fh: fh.write(text))
 
 
-def _figures(records: Sequence[RunRecord], out: Path) -> list[Path]:
+def _figures(records: Sequence[ReportedRun], out: Path) -> list[Path]:
     """``satisfied.png`` (satisfied rate per group, by route) and ``rollouts.png`` (rollouts per run, per group)."""
     rows = [r for r in summarise(records) if r["group"] != "all"]
     if not rows:
         return []
-    from pibb_tl.plots import _pyplot, _save
+    from pibb_tl.plots import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     names = [r["group"] for r in rows]
     height = 0.6 + 0.45 * len(names)
 
@@ -159,7 +177,7 @@ def _figures(records: Sequence[RunRecord], out: Path) -> list[Path]:
     ax.set_title("Sweep: satisfied runs per task and weighting")
     if routes:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    paths = [_save(fig, out / "satisfied.png")]
+    paths = [save_figure(fig, out / "satisfied.png")]
 
     fig, ax = plt.subplots(figsize=(7, height))
     for y, name in enumerate(names):
@@ -176,5 +194,5 @@ def _figures(records: Sequence[RunRecord], out: Path) -> list[Path]:
     ax.set_xlabel("rollouts per run (green: satisfied, red: not; bar: median)")
     ax.set_title("Sweep: rollouts per task and weighting")
     ax.grid(axis="x", alpha=0.3)
-    paths.append(_save(fig, out / "rollouts.png"))
+    paths.append(save_figure(fig, out / "rollouts.png"))
     return paths

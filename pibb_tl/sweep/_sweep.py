@@ -44,21 +44,13 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
-from pibb_tl.sweep._args import SweepError, _set_key, parse_set, parse_weights, reweight
+from pibb_tl.sweep._args import SweepError, parse_set, parse_weights, reweight, set_key
 from pibb_tl.sweep._ray import (
-    RAY_MISSING,
-    _connect,
-    _node_id,
-    _target,
-    check_cpus_per_run,
-    ray_map,
-    remote_function,
-    require_ray,
-    runtime_env_of,
+    check_cpus_per_run, connect, node_id, ray_target, remote_function, require_ray, runtime_env_of,
 )
-from pibb_tl.sweep._report import summarise, write_report, write_tables
+from pibb_tl.sweep._report import write_report, write_tables
 from pibb_tl.files import atomic_write, folder_lock, refuse_link
-from pibb_tl.sweep._worker import Runner, _execute, _one_line, _ray_error, _write_shipped, train_and_save
+from pibb_tl.sweep._worker import Runner, execute_job, one_line, ray_error, train_and_save, write_shipped
 from pibb_tl.errors import PibbTlError
 from pibb_tl.training import check_out_dir
 from pibb_tl.task import Task, TaskFileError, load_task
@@ -199,7 +191,7 @@ def _with_settings(task: Task, values: Iterable[tuple[str, str, Any]]) -> Task:
         return task
     data = task.to_dict()
     for key, _, value in values:
-        _set_key(data, key, value, task)
+        set_key(data, key, value, task)
     try:
         return Task.from_dict(data, source=task.source)
     except TaskFileError as exc:
@@ -282,7 +274,7 @@ def _expected_settings(c: Combination) -> dict[str, Any]:
     from pibb_tl.training import method_task, settings_for
 
     settings = settings_for(method_task(c.task, c.method), c.method, seed=c.seed)
-    return json.loads(json.dumps(dataclasses.asdict(settings), default=_json_default))
+    return json.loads(json.dumps(settings.record(), default=_json_default))
 
 
 def run_digest(c: Combination) -> str:
@@ -297,7 +289,7 @@ def run_digest(c: Combination) -> str:
     from pibb_tl.training import resolve
 
     task, settings = resolve(c.task, c.method, seed=c.seed)
-    return run_identity(task.to_dict(), dataclasses.asdict(settings))[1]
+    return run_identity(task.to_dict(), settings.record())[1]
 
 
 def _stored_digest(folder: Path) -> str | None:
@@ -389,7 +381,7 @@ def run_sweep(
         result found on disk, ``"ok"`` for one run now, ``"failed"`` with the
         error otherwise.
     """
-    _target(address, num_cpus)  # a bad option is an error even when nothing is left to run
+    ray_target(address, num_cpus)  # a bad option is an error even when nothing is left to run
     cpus_per_run = check_cpus_per_run(cpus_per_run, address, num_cpus)
     runtime_env = runtime_env_of(runtime_env)
     out = check_out_dir(Path(out_dir).resolve(), option="--out")
@@ -428,10 +420,10 @@ def _run_sweep(combinations: Sequence[Combination], out: Path, *, address: str |
         f"{len(todo)} to run")
     start = time.perf_counter()
     if todo:
-        started = _connect(address, num_cpus, runtime_env)
+        started = connect(address, num_cpus, runtime_env)
         try:
-            remote = remote_function(_execute, cpus_per_run)
-            driver = _node_id()
+            remote = remote_function(execute_job, cpus_per_run)
+            driver = node_id()
             pending = {}
             for i in todo:
                 c = combinations[i]
@@ -462,7 +454,7 @@ def _collect(ray, ref, c: Combination, out: Path) -> RunRecord:
     try:
         reply = ray.get(ref)
     except Exception as exc:  # noqa: BLE001 - a worker that died, or could not import pibb_tl, is one failed run
-        reply = {"ok": False, "error": _ray_error(exc), "traceback": traceback.format_exc()}
+        reply = {"ok": False, "error": ray_error(exc), "traceback": traceback.format_exc()}
     error_file = folder / "error.txt"
     try:
         if not reply["ok"]:
@@ -472,10 +464,10 @@ def _collect(ray, ref, c: Combination, out: Path) -> RunRecord:
             return RunRecord(c, "failed", error=reply["error"])
         if reply["files"] is not None:
             with folder_lock(folder, option="run folder"):
-                _write_shipped(folder, reply["files"])
+                write_shipped(folder, reply["files"])
         refuse_link(error_file).unlink(missing_ok=True)
     except (OSError, PibbTlError) as exc:  # a full disk, a link, another writer: this run failed, not the sweep
-        return RunRecord(c, "failed", error=_one_line(exc))
+        return RunRecord(c, "failed", error=one_line(exc))
     return RunRecord(c, "ok", reply["summary"])
 
 

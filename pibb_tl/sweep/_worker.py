@@ -1,7 +1,7 @@
 """The worker side of a sweep (``pibb_tl.sweep``): one combination run inside a Ray task.
 
-:func:`_execute` runs one combination and reports it as a value (never an
-exception); :func:`_write_shipped` writes the files a run on another node
+:func:`execute_job` runs one combination and reports it as a value (never an
+exception); :func:`write_shipped` writes the files a run on another node
 sends back. Ray's cloudpickle sends a module-level function of an importable
 module by name, so the workers import this small module instead of receiving code.
 """
@@ -18,10 +18,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from pibb_tl.sweep._ray import _node_id
+from pibb_tl.sweep._ray import node_id
 from pibb_tl.task import Task
 
-__all__ = ["Runner", "train_and_save"]
+__all__ = ["Runner", "execute_job", "one_line", "ray_error", "train_and_save", "write_shipped"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
@@ -38,7 +38,7 @@ def train_and_save(task: Task, method: str, seed: int, folder: Path) -> None:
 Runner = Callable[[Task, str, int, Path], None]
 
 
-def _execute(job: dict[str, Any], runner: Runner = train_and_save) -> dict[str, Any]:
+def execute_job(job: dict[str, Any], runner: Runner = train_and_save) -> dict[str, Any]:
     """One combination, inside a Ray worker: run, report.
 
     On the driver's node the run writes straight into its folder (so a killed
@@ -47,7 +47,7 @@ def _execute(job: dict[str, Any], runner: Runner = train_and_save) -> dict[str, 
     needs no shared file system. Errors come back as values: one failed run
     must not stop a sweep.
     """
-    local = job["driver_node"] == _node_id()
+    local = job["driver_node"] == node_id()
     folder = Path(job["folder"]) if local else Path(tempfile.mkdtemp(prefix="pibb-tl-sweep-"))
     try:
         task = Task.from_dict(job["task"], source=job["source"])
@@ -59,25 +59,27 @@ def _execute(job: dict[str, Any], runner: Runner = train_and_save) -> dict[str, 
                      for p in sorted(folder.rglob("*")) if p.is_file()}
         return {"ok": True, "summary": summary, "files": files, "host": socket.gethostname()}
     except Exception as exc:  # noqa: BLE001 - reported in the table, the sweep goes on
-        return {"ok": False, "error": _one_line(exc), "traceback": traceback.format_exc(),
+        return {"ok": False, "error": one_line(exc), "traceback": traceback.format_exc(),
                 "host": socket.gethostname()}
     finally:
         if not local:
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` of ``exc`` on one line (the table's error column)."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _ray_error(exc: BaseException) -> str:
+def ray_error(exc: BaseException) -> str:
     """One line for an error Ray raised: its innermost ``Type: message`` line, without colours."""
     lines = [line.strip() for line in _ANSI.sub("", str(exc)).splitlines() if line.strip()]
-    return f"Ray: {lines[-1]}" if lines else _one_line(exc)
+    return f"Ray: {lines[-1]}" if lines else one_line(exc)
 
 
-def _write_shipped(folder: Path, files: Mapping[str, bytes]) -> None:
+def write_shipped(folder: Path, files: Mapping[str, bytes]) -> None:
+    """Write the files a run on another node sent back (``{relative path: bytes}``) into ``folder``."""
     # result.json last: a driver killed while writing leaves a folder that
     # `completed` does not take for finished.
     from pibb_tl.files import atomic_write, refuse_link
