@@ -41,7 +41,7 @@ def time_to_first_satisfaction(seed: int, max_updates: int = 1000) -> tuple[floa
     task = paper_task("case1")
     cost_fn = make_cost_function(task, backend="kinematic")
     stamps: list[float] = []
-    pibb = PIBB(task.n_params, seed=seed, config=settings_for(task, "paper").pibb_config())
+    pibb = PIBB(task.n_params, seed=seed, config=settings_for(task, "paper").pibb)
     start = time.perf_counter()
     result = pibb.optimize(cost_fn, max_updates=max_updates, progress=False,
                            callback=lambda _: stamps.append(time.perf_counter() - start))

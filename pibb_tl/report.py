@@ -200,7 +200,7 @@ def write_report(result: Any, out: str | os.PathLike[str], *, video: str | os.Pa
         "<h2>Learning curve</h2>", _figure("learning_curve.png", "cost of the mean theta per update, every restart"),
         "<h2>Trajectory</h2>",
         _figure(PATHS_NAME, "the planned path (the DMP's output, thin) and the executed one (thick), with S, G "
-                "and the regions" + ("" if task.robot == "ur5e" else "; the kinematic point executes the plan: "
+                "and the regions" + ("" if task.robot_spec.simulated else "; the kinematic point executes the plan: "
                                      "they are one")),
     ]
     if video is not None:

@@ -84,7 +84,7 @@ def _direct_run(experiment: str, optimizer: str, task: Task, cost_fn, seed: int,
     if optimizer == "PI^BB":
         # The paper method's hyperparameters, the task file's [pibb] table
         # included, built as training builds them.
-        pibb = PIBB(task.n_params, seed=seed, config=settings_for(task, "paper").pibb_config())
+        pibb = PIBB(task.n_params, seed=seed, config=settings_for(task, "paper").pibb)
         result = pibb.optimize(cost_fn, max_updates=max_updates, progress=False)
     else:
         result = optimize_cmaes(cost_fn, task.n_params, max_updates=max_updates, seed=seed, progress=False)

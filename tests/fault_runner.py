@@ -86,7 +86,9 @@ def main() -> int:
     if argv[0] == "lib":
         kwargs = json.loads(argv[1])
         result = training.train(**kwargs)
-        training.save_result(result, kwargs["out_dir"])
+        from pibb_tl.training import save_result
+
+        save_result(result, kwargs["out_dir"])
         code = 0 if result.satisfied else 1
     else:
         from pibb_tl.cli import main as cli_main

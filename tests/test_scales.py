@@ -90,7 +90,7 @@ def test_defaults_scale_with_the_task():
     ratio = 100.0
     assert large.margin / small.margin == pytest.approx(ratio)
     assert small.k1 / large.k1 == pytest.approx(ratio)
-    assert settings_for(large).lambda_init / settings_for(small).lambda_init == pytest.approx(ratio**2)
+    assert settings_for(large).pibb.lambda_init / settings_for(small).pibb.lambda_init == pytest.approx(ratio**2)
     assert settings_for(large).min_improvement / settings_for(small).min_improvement == pytest.approx(ratio)
     # in the length parameterization the scaled problems are the same problem in other units
     theta = np.random.default_rng(2).normal(0, 0.03, small.n_params)

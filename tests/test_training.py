@@ -16,11 +16,11 @@ def test_settings_resolution_order():
     paper = settings_for(task, "paper")
     assert (paper.cost_mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
     # the exploration is 5% of the task's extent (1 m for case 1) per weight, in metres
-    assert reliable.lambda_init == reliable.lambda_min == pytest.approx(0.05**2)
-    assert (paper.lambda_init, paper.lambda_min) == (0.05, 0.05)
+    assert reliable.pibb.lambda_init == reliable.pibb.lambda_min == pytest.approx(0.05**2)
+    assert (paper.pibb.lambda_init, paper.pibb.lambda_min) == (0.05, 0.05)
     # a task file's [pibb] table sits between the defaults and the overrides
     tuned = task.replace(**{"pibb.max_updates": 11, "pibb.lambda_init": 0.5})
-    assert (settings_for(tuned).max_updates, settings_for(tuned).lambda_init) == (11, 0.5)
+    assert (settings_for(tuned).max_updates, settings_for(tuned).pibb.lambda_init) == (11, 0.5)
     assert settings_for(tuned, max_updates=7, restarts=None).max_updates == 7
     with pytest.raises(ValueError, match="unknown training setting 'colour'"):
         settings_for(task, colour=1)

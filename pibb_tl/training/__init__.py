@@ -7,49 +7,18 @@ from __future__ import annotations
 
 from ._figures import RunFigures
 from ._results import (
-    MAX_NAME,
-    RUNS_ROOT,
-    RunMismatchError,
-    check_out_dir,
-    claim_checkpoints,
-    default_out_dir,
-    json_safe,
-    run_identity,
-    save_result,
-    start_afresh,
-    write_json,
+    MAX_NAME, RUNS_ROOT, RestartSummary, RunMismatchError, TrainResult, check_out_dir, claim_checkpoints,
+    default_out_dir, json_safe, run_identity, save_result, start_afresh, write_json,
 )
 from ._rollouts import (
-    CostFunction,
-    Evaluator,
-    FIDELITIES,
-    evaluate,
-    first_satisfied_update,
-    make_cost_function,
+    CostFunction, Episodes, Evaluator, FIDELITIES, evaluate, first_satisfied_update, make_cost_function,
     regions_visited,
 )
 from ._settings import (
-    DEFAULT_EXTRA_RESTARTS,
-    DEFAULT_MAX_UPDATES,
-    DEFAULT_PATIENCE,
-    DEFAULT_RESTARTS,
-    METHODS,
-    PAPER_COST,
-    PAPER_LAMBDA,
-    TrainSettings,
-    method_task,
-    paper_task,
-    settings_for,
+    DEFAULT_EXTRA_RESTARTS, DEFAULT_MAX_UPDATES, DEFAULT_PATIENCE, DEFAULT_RESTARTS, METHODS, PAPER_COST,
+    PAPER_LAMBDA, TrainSettings, method_task, paper_task, settings_for,
 )
-from ._train import (
-    RestartSummary,
-    TrainResult,
-    plateau_rule,
-    resolve,
-    route_of_restart,
-    select_restart,
-    train,
-)
+from ._train import plateau_rule, resolve, route_of_restart, select_restart, train
 
 __all__ = [
     "CostFunction",
@@ -57,6 +26,7 @@ __all__ = [
     "DEFAULT_MAX_UPDATES",
     "DEFAULT_PATIENCE",
     "DEFAULT_RESTARTS",
+    "Episodes",
     "Evaluator",
     "FIDELITIES",
     "MAX_NAME",

@@ -1,4 +1,5 @@
-"""Training results on disk: the output folder, the run's identity, ``result.json`` and ``theta.npy``.
+"""Training results: what a run found (:class:`TrainResult`) and on disk: the output folder, the run's
+identity, ``result.json`` and ``theta.npy``.
 
 An output folder belongs to one run. ``checkpoints/run.json`` records the
 task and the settings (written atomically), every checkpoint carries the
@@ -29,17 +30,20 @@ import os
 import re
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from pibb_tl.files import OutputPathError, atomic_write, refuse_link, remove_stale_temporaries
 from pibb_tl.errors import PibbTlError
-
-if TYPE_CHECKING:
-    from pibb_tl.training._train import TrainResult
+from pibb_tl.files import OutputPathError, atomic_write, refuse_link, remove_stale_temporaries
+from pibb_tl.task import Task
+from pibb_tl.training._figures import RunFigures
+from pibb_tl.training._settings import TrainSettings
 
 __all__ = [
+    "OBJECT_KEYS",
+    "RestartSummary",
+    "TrainResult",
     "RunMismatchError",
     "RUNS_ROOT",
     "check_out_dir",
@@ -201,6 +205,109 @@ def claim_checkpoints(folder: str | os.PathLike[str], record: dict[str, Any], di
     write_json(path, record)
 
 
+#: ``info`` keys of an episode with objects that a result keeps (pibb_tl.envs.grasp).
+OBJECT_KEYS = ("grasped", "placed", "dropped", "disturbed", "solved")
+@dataclasses.dataclass
+class RestartSummary(RunFigures):
+    """One PI^BB run of a training job (the figures of :class:`~pibb_tl.training.RunFigures`, and these)."""
+
+    seed: int
+    theta: np.ndarray
+    cost: float
+    robustness: float
+    smooth_robustness: float
+    satisfied: bool
+    branch: str = ""
+    preference: tuple[float, ...] = ()
+    stop_reason: str = ""
+    tracking: dict[str, Any] = dataclasses.field(default_factory=dict)
+    last_sample_costs: np.ndarray | None = None
+    #: How the restart was trained and the kinematic-versus-physics gap of its
+    #: first result (``training``, ``physics_continued``, ``kinematic_robustness``,
+    #: ``physics_robustness_of_kinematic_result``).
+    fidelity: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What :func:`train` found; :func:`save_result` writes it to a folder."""
+
+    task: Task
+    settings: TrainSettings
+    theta: np.ndarray
+    trajectory: np.ndarray
+    robustness: float
+    smooth_robustness: float
+    cost: float
+    satisfied: bool
+    route: list[str]
+    updates: int
+    rollouts: int
+    wall_time_s: float
+    best_restart: int
+    restarts: list[RestartSummary]
+
+    @property
+    def outcome(self) -> dict[str, Any]:
+        """The chosen restart's robot figures: arm-obstacle ``contacts``, ``table_contacts``,
+        ``self_contacts``, ``joint_limit_hits``, ``joint_speed_violations``, ``solved`` and,
+        for a task with objects (the reagent tasks), ``grasped``, ``placed``, ``dropped``."""
+        tracking = self.restarts[self.best_restart].tracking
+        return {k: tracking[k] for k in ("contacts", "table_contacts", "self_contacts", "joint_limit_hits",
+                                         "joint_speed_violations", *OBJECT_KEYS) if k in tracking}
+
+    @property
+    def solved(self) -> bool:
+        """The task's success: the formula satisfied, and for a task with objects the bottle
+        placed and no other bottle disturbed (the env's ``info["solved"]``)."""
+        return bool(self.satisfied and self.outcome.get("solved", True))
+
+    @property
+    def findings(self) -> list:
+        """Why the result holds or fails, where it binds (:func:`pibb_tl.diagnosis.diagnose`)."""
+        from pibb_tl.diagnosis import diagnose
+
+        chosen = self.restarts[self.best_restart]
+        return diagnose(self.task, self.trajectory, chosen.tracking or None, chosen.last_sample_costs)
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON-ready summary written to ``result.json``."""
+        return {
+            "task": self.task.name,
+            "method": self.settings.method,
+            "cost_mode": self.settings.cost.mode,
+            "margin": self.settings.cost.margin if self.settings.cost.mode == "margin" else None,
+            "seed": self.settings.seed,
+            "satisfied": self.satisfied,
+            **({"solved": self.solved} if "solved" in self.outcome else {}),
+            **({"tracking_error_max": self.restarts[self.best_restart].tracking["tracking_error_max"]}
+               if "tracking_error_max" in self.restarts[self.best_restart].tracking else {}),
+            **self.outcome,
+            "robustness": self.robustness,
+            "smooth_robustness": self.smooth_robustness,
+            "cost": self.cost,
+            "route": self.route,
+            "updates": self.updates,
+            "rollouts": self.rollouts,
+            "wall_time_s": self.wall_time_s,
+            "best_restart": self.best_restart,
+            "diagnosis": [f.message for f in self.findings],
+            "theta": "theta.npy",
+            "restarts": [
+                {
+                    "seed": r.seed, "satisfied": r.satisfied, "robustness": r.robustness,
+                    "smooth_robustness": r.smooth_robustness, "cost": r.cost, "updates": r.updates,
+                    "rollouts": r.rollouts, "wall_time_s": r.wall_time_s,
+                    "first_satisfied_update": r.first_satisfied_update,
+                    "branch": r.branch, "preference": list(r.preference), "stop_reason": r.stop_reason,
+                    "fidelity": r.fidelity,
+                }
+                for r in self.restarts
+            ],
+            "settings": self.settings.record(),
+        }
+
+
 def save_result(result: TrainResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
     """Write ``theta.npy``, ``result.json``, ``learning_curve.png`` and ``trajectory.png``, in that order.
 
@@ -224,7 +331,7 @@ def save_result(result: TrainResult, out_dir: str | os.PathLike[str]) -> dict[st
               for i, r in enumerate(result.restarts)}
     paths["learning_curve"] = plots.plot_learning_curves(
         curves, out / "learning_curve.png",
-        title=f"{result.task.name}: cost of the mean ({result.settings.cost_mode})",
+        title=f"{result.task.name}: cost of the mean ({result.settings.cost.mode})",
     )
     paths["trajectory"] = plots.plot_trajectories(
         result.task, result.trajectory, out / "trajectory.png", findings=result.findings,
@@ -232,8 +339,3 @@ def save_result(result: TrainResult, out_dir: str | os.PathLike[str]) -> dict[st
         f"({'satisfied' if result.satisfied else 'NOT satisfied'})",
     )
     return paths
-
-
-def settings_record(settings: Any) -> dict[str, Any]:
-    """A settings dataclass as a JSON-ready dict."""
-    return json_safe(dataclasses.asdict(settings))

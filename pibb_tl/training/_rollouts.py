@@ -12,7 +12,8 @@ trajectories and histories.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,7 @@ from pibb_tl.task import Task
 __all__ = [
     "FIDELITIES",
     "CostFunction",
+    "Episodes",
     "Evaluator",
     "evaluate",
     "first_satisfied_update",
@@ -46,6 +48,51 @@ def regions_visited(task: Task, trajectory: np.ndarray) -> list[str]:
     return [name for _, name in sorted(entries)]
 
 
+class Episodes:
+    """The environments of one task's training: one per fidelity, built on first use, shared.
+
+    A :func:`pibb_tl.training.train` call steps one environment of each
+    fidelity for everything: the judges of every restart (:class:`Evaluator`)
+    and the in-process cost functions of every route
+    (:func:`make_cost_function`). A route's task differs from the task in its
+    formula only; the environment's scene, robot and objects come from the
+    regions and objects, and its score from the task it holds at each step
+    (:func:`_scoring`). Close it when the training is done.
+    """
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self._envs: dict[str, Any] = {}
+
+    def env(self, fidelity: str):
+        """The Gymnasium environment of ``fidelity`` (``gym.make`` of the task's id), built on first use."""
+        if fidelity not in self._envs:
+            import gymnasium as gym
+
+            import pibb_tl.envs  # noqa: F401 - registers the environments
+
+            self._envs[fidelity] = gym.make(env_id_for(self.task), task=self.task,
+                                            **_fidelity_kwargs(self.task, fidelity))
+        return self._envs[fidelity]
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+
+
+@contextmanager
+def _scoring(env, task: Task) -> Iterator[None]:
+    """``env`` scoring its episodes with ``task`` (a route of the task it was built for), then as before."""
+    base = env.unwrapped
+    held = base.task
+    base.task = task
+    try:
+        yield
+    finally:
+        base.task = held
+
+
 class _EnvCost:
     """Cost of a batch of parameter vectors, measured by running a Gymnasium env.
 
@@ -56,16 +103,22 @@ class _EnvCost:
     the parent already holds a GL context).
     """
 
-    def __init__(self, task: Task, env_id: str, workers: int, seed: int, fidelity: str = "physics") -> None:
+    def __init__(self, task: Task, env_id: str, workers: int, seed: int, fidelity: str = "physics",
+                 episodes: Episodes | None = None) -> None:
         import gymnasium as gym
 
+        self.task = task
         self.vector = workers > 1
+        # the shared environment of the training (in process only: the vector env's copies are its own)
+        self.shared = episodes is not None and not self.vector
         kwargs = _fidelity_kwargs(task, fidelity)
         if self.vector:
             self.envs = gym.make_vec(
                 env_id, num_envs=workers, vectorization_mode="async",
                 vector_kwargs={"context": "spawn"}, task=task, **kwargs,
             )
+        elif self.shared:
+            self.envs = episodes.env(fidelity)
         else:
             self.envs = gym.make(env_id, task=task, **kwargs)
         self.n = max(1, workers)
@@ -77,7 +130,8 @@ class _EnvCost:
         if not self.vector:
             self.envs.reset(seed=self.seed + self.calls)
             self.calls += 1
-            rewards, _ = self.envs.unwrapped.step_batch(thetas)
+            with _scoring(self.envs, self.task):
+                rewards, _ = self.envs.unwrapped.step_batch(thetas)
             return -rewards
         costs = np.empty(len(thetas))
         for lo in range(0, len(thetas), self.n):
@@ -93,7 +147,8 @@ class _EnvCost:
         return costs
 
     def close(self) -> None:
-        self.envs.close()
+        if not self.shared:  # a shared one is closed by its Episodes
+            self.envs.close()
 
 
 class _KinematicCost:
@@ -117,11 +172,11 @@ def _fidelity_kwargs(task: Task, fidelity: str) -> dict[str, Any]:
     """The environment keywords of ``fidelity``: only the UR5e has more than one."""
     if fidelity not in FIDELITIES:
         raise ValueError(f"unknown fidelity {fidelity!r}; choose {' or '.join(FIDELITIES)}")
-    return {"fidelity": fidelity} if task.robot == "ur5e" else {}
+    return {"fidelity": fidelity} if task.robot_spec.simulated else {}
 
 
 def make_cost_function(task: Task, *, backend: str = "auto", workers: int = 0, seed: int = 0,
-                       fidelity: str = "physics"):
+                       fidelity: str = "physics", episodes: Episodes | None = None):
     """A batch cost function ``(M, P) -> (M,)`` for ``task``, with a ``close()``.
 
     Parameters
@@ -133,15 +188,19 @@ def make_cost_function(task: Task, *, backend: str = "auto", workers: int = 0, s
         Environment copies for the ``env`` backend (0 or 1: one, in process).
     fidelity : {"physics", "kinematic"}
         The UR5e's episodes (:mod:`pibb_tl.envs.ur5e_dmp`); other robots have one.
+    episodes : Episodes, optional
+        The training's environments: the ``env`` backend in process steps
+        the one of ``fidelity`` (``task`` a route of their task) instead of
+        building its own.
     """
     if backend == "auto":
-        backend = "env" if task.robot == "ur5e" else "kinematic"
+        backend = "env" if task.robot_spec.simulated else "kinematic"
     if backend == "kinematic":
         return _KinematicCost(task)
     if backend == "env":
         import pibb_tl.envs  # noqa: F401 - registers the environments
 
-        return _EnvCost(task, env_id_for(task), workers, seed, fidelity)
+        return _EnvCost(task, env_id_for(task), workers, seed, fidelity, episodes)
     raise ValueError(f"unknown cost backend {backend!r}; choose auto, kinematic or env")
 
 
@@ -159,12 +218,18 @@ class Evaluator:
         As :func:`make_cost_function`.
     fidelity : {"physics", "kinematic"}
         The UR5e's episodes.
+    episodes : Episodes, optional
+        The training's environments, of this task: the one of ``fidelity`` is
+        used (and left open) instead of one of its own.
     """
 
-    def __init__(self, task: Task, *, backend: str = "auto", fidelity: str = "physics") -> None:
+    def __init__(self, task: Task, *, backend: str = "auto", fidelity: str = "physics",
+                 episodes: Episodes | None = None) -> None:
         self.task = task
-        self.backend = ("env" if task.robot == "ur5e" else "kinematic") if backend == "auto" else backend
+        self.backend = ("env" if task.robot_spec.simulated else "kinematic") if backend == "auto" else backend
         self.kwargs = _fidelity_kwargs(task, fidelity)
+        self.fidelity = fidelity
+        self.episodes = episodes
         self._env = None
 
     def __call__(self, theta: np.ndarray) -> dict[str, Any]:
@@ -177,21 +242,25 @@ class Evaluator:
             return {"trajectory": Y, "robustness": rho, "smooth_robustness": rho_s,
                     "cost": float(task.cost(Y)), "satisfied": rho > 0}
         if self._env is None:
-            import gymnasium as gym
+            if self.episodes is not None:
+                self._env = self.episodes.env(self.fidelity)
+            else:
+                import gymnasium as gym
 
-            import pibb_tl.envs  # noqa: F401
+                import pibb_tl.envs  # noqa: F401
 
-            self._env = gym.make(env_id_for(task), task=task, **self.kwargs)
+                self._env = gym.make(env_id_for(task), task=task, **self.kwargs)
         self._env.reset(seed=0)
-        _, _, _, _, info = self._env.step(theta.astype(self._env.action_space.dtype))
+        with _scoring(self._env, task):
+            _, _, _, _, info = self._env.step(theta.astype(self._env.action_space.dtype))
         info = dict(info)
         info["satisfied"] = bool(info["satisfied"])
         return info
 
     def close(self) -> None:
-        if self._env is not None:
+        if self._env is not None and self.episodes is None:  # a shared one is closed by its Episodes
             self._env.close()
-            self._env = None
+        self._env = None
 
     def __enter__(self) -> Evaluator:
         return self

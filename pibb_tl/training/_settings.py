@@ -14,8 +14,8 @@ choice of default):
     the mean's cost is 0.
 
 :func:`settings_for` resolves a :class:`TrainSettings`; PI^BB's
-hyperparameters come out of it as one :class:`pibb_tl.optim.PIBBConfig`
-(:meth:`TrainSettings.pibb_config`), the one way a run builds them.
+hyperparameters are the one :class:`pibb_tl.optim.PIBBConfig` it holds
+(:attr:`TrainSettings.pibb`), the one way a run builds them.
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ from typing import Any
 
 from pibb_tl.logic.robustness import DEFAULT_K1, DEFAULT_K2
 from pibb_tl.optim import PIBBConfig
-from pibb_tl.task import Task, load_task
+from pibb_tl.task import CostSettings, Task, load_task
 
 __all__ = [
     "METHODS", "DEFAULT_RESTARTS", "DEFAULT_EXTRA_RESTARTS", "DEFAULT_MAX_UPDATES", "DEFAULT_PATIENCE",
-    "PAPER_LAMBDA", "PAPER_COST", "TrainSettings", "settings_for", "method_task", "paper_task",
+    "PAPER_LAMBDA", "PAPER_COST", "COST_SETTINGS", "TrainSettings", "settings_for", "method_task", "paper_task",
 ]
 
 METHODS = ("reliable", "paper")
@@ -54,10 +54,8 @@ class TrainSettings:
     """
 
     method: str = "reliable"
-    cost_mode: str = "margin"
-    margin: float = 0.1
-    path_length: float = 0.0
-    goal: float = 0.0
+    #: The episode cost (``[cost]``): its defaults have one home, :class:`pibb_tl.task.CostSettings`.
+    cost: CostSettings = CostSettings()
     restarts: int = DEFAULT_RESTARTS
     #: When none of the ``restarts`` satisfies the formula, up to this many
     #: more run (over the routes, most preferred first) until one does.
@@ -85,19 +83,22 @@ class TrainSettings:
     #: (:func:`pibb_tl.training.train`); "physics": every episode in physics
     #: (the paper's method). Other robots have one fidelity.
     fidelity: str = "multi"
-    samples: int = 20
-    eliteness: float = 10.0
-    lambda_init: float = 0.05
-    lambda_min: float = 0.05
-    lambda_max: float | None = None
+    #: PI^BB's hyperparameters (samples, eliteness, lambda_init, lambda_min,
+    #: lambda_max): their defaults have one home, :class:`pibb_tl.optim.PIBBConfig`.
+    pibb: PIBBConfig = PIBBConfig()
 
-    def pibb_config(self) -> PIBBConfig:
-        """PI^BB's hyperparameters of these settings (the one way a run builds them)."""
-        return PIBBConfig.from_mapping(self)
+    def record(self) -> dict[str, Any]:
+        """The settings as one flat table, the cost's and PI^BB's keys beside the others: what
+        ``result.json`` and ``checkpoints/run.json`` record (the run's identity,
+        :func:`pibb_tl.training.run_identity`), under the names of :func:`settings_for`'s overrides."""
+        cost = {name: getattr(self.cost, key) for name, key in COST_SETTINGS.items()}
+        rest = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("method", "cost",
+                                                                                                  "pibb")}
+        return {"method": self.method, **cost, **rest, **self.pibb.to_dict()}
 
-    def pibb_kwargs(self) -> dict[str, Any]:
-        """:meth:`pibb_config` as keyword arguments of :class:`pibb_tl.optim.PIBB`."""
-        return self.pibb_config().to_dict()
+
+#: The settings of the cost by their names among the settings (``cost_mode=`` ...) -> CostSettings' fields.
+COST_SETTINGS = {"cost_mode": "mode", "margin": "margin", "path_length": "path_length", "goal": "goal"}
 
 
 def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> TrainSettings:
@@ -118,7 +119,9 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     """
     if method not in METHODS:
         raise ValueError(f"unknown training method {method!r}; choose one of {', '.join(METHODS)}")
-    fields = {f.name for f in dataclasses.fields(TrainSettings)}
+    # the keys a task file's [pibb] table and the overrides may set: TrainSettings', the cost's, PIBBConfig's
+    fields = ({f.name for f in dataclasses.fields(TrainSettings) if f.name not in ("cost", "pibb")}
+              | set(COST_SETTINGS) | set(PIBBConfig.names()))
     values: dict[str, Any] = {"method": method}
     task = method_task(task, method)
     if method == "reliable":
@@ -153,7 +156,9 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     if values["cost_mode"] == "satisfy" and overrides.get("patience") is None:
         # Cost 0 is reachable and final in satisfy mode: stop there, not on a plateau.
         values["patience"] = None
-    return TrainSettings(**values)
+    cost = CostSettings(**{key: values.pop(name) for name, key in COST_SETTINGS.items() if name in values})
+    pibb = PIBBConfig(**{k: values.pop(k) for k in PIBBConfig.names() if k in values})
+    return TrainSettings(**values, cost=cost, pibb=pibb)
 
 
 #: The fidelities a training can run its UR5e episodes in (:attr:`TrainSettings.fidelity`).

@@ -14,10 +14,8 @@ fidelity and a physics episode judges its result, the restart going on in
 physics where the two disagree (``TrainSettings.fidelity``, docs/training.md,
 "Two fidelities").
 
-The cost functions and the evaluation of a result are
-:mod:`pibb_tl.training`; the output folder, the run's identity and the files
-are :mod:`pibb_tl.training`. Every public name of those three modules that
-training used to hold is importable from here too.
+The cost functions and the evaluation of a result are in ``_rollouts``; the
+result, the output folder, the run's identity and the files in ``_results``.
 """
 
 from __future__ import annotations
@@ -34,40 +32,16 @@ from pibb_tl.optim import CheckpointError
 from pibb_tl.logic.routes import Route, routes
 from pibb_tl.optim import PIBB
 from pibb_tl.training._results import (
-    FRESH_HINT,
-    RunMismatchError,
-    claim_checkpoints,
-    run_identity,
-    save_result,
+    FRESH_HINT, OBJECT_KEYS, RestartSummary, RunMismatchError, TrainResult, claim_checkpoints, run_identity,
     start_afresh,
 )
 from pibb_tl.training._rollouts import (
-    CostFunction,
-    Evaluator,
-    evaluate,
-    first_satisfied_update,
-    make_cost_function,
-    regions_visited,
+    CostFunction, Episodes, Evaluator, first_satisfied_update, make_cost_function, regions_visited,
 )
-from pibb_tl.envs import env_id_for
 from pibb_tl.task import Task, load_task
-from pibb_tl.training._settings import (
-    DEFAULT_EXTRA_RESTARTS,
-    DEFAULT_MAX_UPDATES,
-    DEFAULT_PATIENCE,
-    DEFAULT_RESTARTS,
-    METHODS,
-    PAPER_COST,
-    PAPER_LAMBDA,
-    TrainSettings,
-    method_task,
-    paper_task,
-    settings_for,
-)
+from pibb_tl.training._settings import TrainSettings, method_task, settings_for
 
 __all__ = [
-    "RestartSummary",
-    "TrainResult",
     "train",
     "resolve",
     "plateau_rule",
@@ -92,111 +66,9 @@ class _LazyCost:
             self.fn.close()
 
 
-#: ``info`` keys of an episode with objects that a result keeps (pibb_tl.envs.grasp).
-OBJECT_KEYS = ("grasped", "placed", "dropped", "disturbed", "solved")
 #: The robot figures a restart keeps of its physics episode.
 TRACKING_KEYS = ("tracking_errors", "tracking_error_max", "contacts", "table_contacts", "self_contacts",
                  "joint_limit_hits", "joint_speed_max", "joint_speed_violations", *OBJECT_KEYS)
-
-@dataclasses.dataclass
-class RestartSummary(RunFigures):
-    """One PI^BB run of a training job (the figures of :class:`~pibb_tl.training.RunFigures`, and these)."""
-
-    seed: int
-    theta: np.ndarray
-    cost: float
-    robustness: float
-    smooth_robustness: float
-    satisfied: bool
-    branch: str = ""
-    preference: tuple[float, ...] = ()
-    stop_reason: str = ""
-    tracking: dict[str, Any] = dataclasses.field(default_factory=dict)
-    last_sample_costs: np.ndarray | None = None
-    #: How the restart was trained and the kinematic-versus-physics gap of its
-    #: first result (``training``, ``physics_continued``, ``kinematic_robustness``,
-    #: ``physics_robustness_of_kinematic_result``).
-    fidelity: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-
-@dataclasses.dataclass
-class TrainResult:
-    """What :func:`train` found; :func:`save_result` writes it to a folder."""
-
-    task: Task
-    settings: TrainSettings
-    theta: np.ndarray
-    trajectory: np.ndarray
-    robustness: float
-    smooth_robustness: float
-    cost: float
-    satisfied: bool
-    route: list[str]
-    updates: int
-    rollouts: int
-    wall_time_s: float
-    best_restart: int
-    restarts: list[RestartSummary]
-
-    @property
-    def outcome(self) -> dict[str, Any]:
-        """The chosen restart's robot figures: arm-obstacle ``contacts``, ``table_contacts``,
-        ``self_contacts``, ``joint_limit_hits``, ``joint_speed_violations``, ``solved`` and,
-        for a task with objects (the reagent tasks), ``grasped``, ``placed``, ``dropped``."""
-        tracking = self.restarts[self.best_restart].tracking
-        return {k: tracking[k] for k in ("contacts", "table_contacts", "self_contacts", "joint_limit_hits",
-                                         "joint_speed_violations", *OBJECT_KEYS) if k in tracking}
-
-    @property
-    def solved(self) -> bool:
-        """The task's success: the formula satisfied, and for a task with objects the bottle
-        placed and no other bottle disturbed (the env's ``info["solved"]``)."""
-        return bool(self.satisfied and self.outcome.get("solved", True))
-
-    @property
-    def findings(self) -> list:
-        """Why the result holds or fails, where it binds (:func:`pibb_tl.diagnosis.diagnose`)."""
-        from pibb_tl.diagnosis import diagnose
-
-        chosen = self.restarts[self.best_restart]
-        return diagnose(self.task, self.trajectory, chosen.tracking or None, chosen.last_sample_costs)
-
-    def summary(self) -> dict[str, Any]:
-        """The JSON-ready summary written to ``result.json``."""
-        return {
-            "task": self.task.name,
-            "method": self.settings.method,
-            "cost_mode": self.settings.cost_mode,
-            "margin": self.settings.margin if self.settings.cost_mode == "margin" else None,
-            "seed": self.settings.seed,
-            "satisfied": self.satisfied,
-            **({"solved": self.solved} if "solved" in self.outcome else {}),
-            **({"tracking_error_max": self.restarts[self.best_restart].tracking["tracking_error_max"]}
-               if "tracking_error_max" in self.restarts[self.best_restart].tracking else {}),
-            **self.outcome,
-            "robustness": self.robustness,
-            "smooth_robustness": self.smooth_robustness,
-            "cost": self.cost,
-            "route": self.route,
-            "updates": self.updates,
-            "rollouts": self.rollouts,
-            "wall_time_s": self.wall_time_s,
-            "best_restart": self.best_restart,
-            "diagnosis": [f.message for f in self.findings],
-            "theta": "theta.npy",
-            "restarts": [
-                {
-                    "seed": r.seed, "satisfied": r.satisfied, "robustness": r.robustness,
-                    "smooth_robustness": r.smooth_robustness, "cost": r.cost, "updates": r.updates,
-                    "rollouts": r.rollouts, "wall_time_s": r.wall_time_s,
-                    "first_satisfied_update": r.first_satisfied_update,
-                    "branch": r.branch, "preference": list(r.preference), "stop_reason": r.stop_reason,
-                    "fidelity": r.fidelity,
-                }
-                for r in self.restarts
-            ],
-            "settings": dataclasses.asdict(self.settings),
-        }
 
 
 def _restart_seeds(seed: int, restarts: int) -> list[int]:
@@ -250,43 +122,26 @@ def train(
     TrainResult
     """
     task, settings = resolve(task, method, seed=seed, **overrides)
-    checkpoint_dir = Path(out_dir) / "checkpoints" if out_dir is not None else None
-    identity = None
-    if checkpoint_dir is not None:
-        if fresh:
-            start_afresh(out_dir)
-        record, identity = run_identity(task.to_dict(), dataclasses.asdict(settings))
-        claim_checkpoints(checkpoint_dir, record, identity)
+    checkpoint_dir, identity = _claim_out_dir(out_dir, fresh, task, settings)
     branches = routes(task.formula) if settings.branch_routes else [Route(task.formula, ())]
-    steered = [task if b.formula == task.formula else task.replace(formula=str(b.formula)) for b in branches]
-    restarts = max(settings.restarts, len(steered))
+    # one environment per fidelity for the whole run: every route's cost and every restart's judge step it
+    episodes = Episodes(task)
+    judges = {f: Evaluator(task, backend=backend, fidelity=f, episodes=episodes) for f in ("physics", "kinematic")}
     cost_fns: dict[int, dict[str, _LazyCost]] = {}
-    # the judges of every restart's result, one environment each for the whole run
-    judges = {f: Evaluator(task, backend=backend, fidelity=f) for f in ("physics", "kinematic")}
-    summaries: list[RestartSummary] = []
-    total = restarts + settings.extra_restarts
+
+    def costs_of(b: int, trained: Task) -> dict[str, _LazyCost]:
+        # a route's cost functions, built on its first restart
+        if b not in cost_fns:
+            cost_fns[b] = {f: _LazyCost(trained, backend=backend, workers=workers, seed=seed, fidelity=f,
+                                        episodes=episodes)
+                           for f in ("kinematic", "physics")}
+        return cost_fns[b]
+
     try:
-        for k, restart_seed in enumerate(_restart_seeds(settings.seed, total)):
-            if k >= restarts and any(s.satisfied for s in summaries):
-                break  # the extra restarts are only for a run that has nothing satisfied yet
-            b = route_of_restart(k, restarts, len(steered)) if k < restarts else (k - restarts) % len(steered)
-            if any(s.satisfied and _outranks(s.preference, branches[b].preference, settings.all_restarts)
-                   for s in summaries):
-                continue  # a route as preferred (or more) is satisfied: this restart cannot change the route
-            if b not in cost_fns:
-                cost_fns[b] = {f: _LazyCost(steered[b], backend=backend, workers=workers, seed=seed, fidelity=f)
-                               for f in ("kinematic", "physics")}
-            try:
-                summary = _run_restart(task, steered[b], settings, cost_fns[b], judges, restart_seed, k,
-                                       restarts if k < restarts else total, checkpoint_dir, progress, backend,
-                                       identity=None if identity is None else f"{identity}/restart-{k}")
-            except CheckpointError as exc:
-                raise RunMismatchError(f"{exc.detail}; {FRESH_HINT}") from None
-            summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
-            summary.preference = branches[b].preference
-            summaries.append(summary)
+        summaries = _run_restarts(task, settings, branches, costs_of, judges, checkpoint_dir, identity,
+                                  progress, backend)
     finally:
-        for fn in [*(f for fns in cost_fns.values() for f in fns.values()), *judges.values()]:
+        for fn in [*(f for fns in cost_fns.values() for f in fns.values()), *judges.values(), episodes]:
             fn.close()
     best = select_restart(summaries)
     chosen = summaries[best]
@@ -304,6 +159,59 @@ def train(
     )
 
 
+def _claim_out_dir(out_dir: str | Path | None, fresh: bool, task: Task,
+                   settings: TrainSettings) -> tuple[Path | None, str | None]:
+    """The run's checkpoint folder and identity digest, the folder claimed for this run (None, None
+    without ``out_dir``); with ``fresh`` the run files in it are deleted first."""
+    if out_dir is None:
+        return None, None
+    if fresh:
+        start_afresh(out_dir)
+    checkpoint_dir = Path(out_dir) / "checkpoints"
+    record, identity = run_identity(task.to_dict(), settings.record())
+    claim_checkpoints(checkpoint_dir, record, identity)
+    return checkpoint_dir, identity
+
+
+def _run_restarts(
+    task: Task,
+    settings: TrainSettings,
+    branches: list[Route],
+    costs_of: Callable[[int, Task], dict[str, _LazyCost]],
+    judges: dict[str, Evaluator],
+    checkpoint_dir: Path | None,
+    identity: str | None,
+    progress: bool,
+    backend: str,
+) -> list[RestartSummary]:
+    """The restarts of a run, over the routes ``branches``, skipping those that cannot change its route.
+
+    ``costs_of(b, trained)`` gives route ``b``'s cost functions (``trained``
+    the task steered to it); see :func:`train` for the rules.
+    """
+    steered = [task if b.formula == task.formula else task.replace(formula=str(b.formula)) for b in branches]
+    restarts = max(settings.restarts, len(steered))
+    total = restarts + settings.extra_restarts
+    summaries: list[RestartSummary] = []
+    for k, restart_seed in enumerate(_restart_seeds(settings.seed, total)):
+        if k >= restarts and any(s.satisfied for s in summaries):
+            break  # the extra restarts are only for a run that has nothing satisfied yet
+        b = route_of_restart(k, restarts, len(steered)) if k < restarts else (k - restarts) % len(steered)
+        if any(s.satisfied and _outranks(s.preference, branches[b].preference, settings.all_restarts)
+               for s in summaries):
+            continue  # a route as preferred (or more) is satisfied: this restart cannot change the route
+        try:
+            summary = _run_restart(task, steered[b], settings, costs_of(b, steered[b]), judges, restart_seed, k,
+                                   restarts if k < restarts else total, checkpoint_dir, progress, backend,
+                                   identity=None if identity is None else f"{identity}/restart-{k}")
+        except CheckpointError as exc:
+            raise RunMismatchError(f"{exc.detail}; {FRESH_HINT}") from None
+        summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
+        summary.preference = branches[b].preference
+        summaries.append(summary)
+    return summaries
+
+
 def resolve(task: Task | str, method: str = "reliable", **overrides: Any) -> tuple[Task, TrainSettings]:
     """The task and settings a :func:`train` call of these arguments trains: what its run identity records.
 
@@ -312,10 +220,8 @@ def resolve(task: Task | str, method: str = "reliable", **overrides: Any) -> tup
     """
     task = method_task(load_task(task), method)
     settings = settings_for(task, method, **overrides)
-    cost = {"cost.mode": settings.cost_mode, "cost.margin": settings.margin,
-            "cost.path_length": settings.path_length, "cost.goal": settings.goal}
-    if (task.cost_mode, task.margin, task.path_weight, task.goal_weight) != tuple(cost.values()):
-        task = task.replace(**cost)
+    if task.cost_settings != settings.cost:
+        task = task.replace(**{f"cost.{key}": value for key, value in dataclasses.asdict(settings.cost).items()})
     return task, settings
 
 
@@ -396,7 +302,7 @@ def plateau_rule(
 
 def _multi_fidelity(task: Task, settings: TrainSettings, backend: str) -> bool:
     """Whether a restart trains on kinematic episodes and lets the physics judge (the UR5e under ``multi``)."""
-    return settings.fidelity == "multi" and task.robot == "ur5e" and backend in ("auto", "env")
+    return settings.fidelity == "multi" and task.robot_spec.simulated and backend in ("auto", "env")
 
 
 def _run_restart(
@@ -431,7 +337,7 @@ def _run_restart(
     while phases:
         fidelity, theta_init, phase_seed, suffix, budget = phases.pop(0)
         # A task with a demonstration ([dmp] init) starts every restart from its fit.
-        pibb = PIBB(task.n_params, seed=phase_seed, theta_init=theta_init, config=settings.pibb_config())
+        pibb = PIBB(task.n_params, seed=phase_seed, theta_init=theta_init, config=settings.pibb)
         checkpoint = None
         if checkpoint_dir is not None:
             checkpoint_dir.mkdir(parents=True, exist_ok=True)
