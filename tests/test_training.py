@@ -12,9 +12,9 @@ from pibb_tl.training import plateau_rule, regions_visited, settings_for, train
 def test_settings_resolution_order():
     task = load_task("case1")
     reliable = settings_for(task)
-    assert (reliable.cost_mode, reliable.restarts, reliable.margin) == ("margin", 4, pytest.approx(0.1))
+    assert (reliable.cost.mode, reliable.restarts, reliable.cost.margin) == ("margin", 4, pytest.approx(0.1))
     paper = settings_for(task, "paper")
-    assert (paper.cost_mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
+    assert (paper.cost.mode, paper.restarts, paper.patience) == ("satisfy", 1, None)
     # the exploration is 5% of the task's extent (1 m for case 1) per weight, in metres
     assert reliable.pibb.lambda_init == reliable.pibb.lambda_min == pytest.approx(0.05**2)
     assert (paper.pibb.lambda_init, paper.pibb.lambda_min) == (0.05, 0.05)
