@@ -193,7 +193,7 @@ def test_paper_method_uses_the_papers_cost():
     task = load_task("case1")
     assert task.path_weight > 0
     paper = settings_for(task, "paper")
-    assert (paper.cost_mode, paper.path_length, paper.goal) == ("satisfy", 0.0, 0.0)
+    assert (paper.cost.mode, paper.cost.path_length, paper.cost.goal) == ("satisfy", 0.0, 0.0)
 
 
 def test_a_formula_may_only_use_the_tasks_coordinates():
