@@ -247,11 +247,11 @@ def test_train_reagent_through_the_env() -> None:
     s = settings_for(task)
     # trained towards the preferred route, as pibb_tl.train's first restart is
     steered = task.replace(formula=str(routes(task.formula)[0].formula))
-    M = s.samples
+    M = s.pibb.samples
     envs = gym.vector.SyncVectorEnv([lambda: gym.make(ID, task=steered)] * M)
     evaluator = UR5eDMPEnv(task=steered)  # stops on the preferred route (it implies the formula)
-    opt = PIBB(task.n_params, lambda_init=s.lambda_init, lambda_min=s.lambda_min,
-               samples=M, eliteness=s.eliteness, seed=0)
+    opt = PIBB(task.n_params, lambda_init=s.pibb.lambda_init, lambda_min=s.pibb.lambda_min,
+               samples=M, eliteness=s.pibb.eliteness, seed=0)
     info: dict = {}
     try:
         for _ in range(25):
