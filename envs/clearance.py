@@ -73,6 +73,7 @@ class ArmObstacles:
         #: True when the model has any obstacle geom.
         self.any = bool(is_obst.any())
         self._pair_cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._depends = _pose_columns(model)
         self._init_filter()
 
     @property
@@ -193,45 +194,106 @@ class ArmObstacles:
 
         Only steps at which some arm geom's bounding sphere comes within the
         cutoff of the obstacle's bounding box are measured exactly; the others
-        are at least the cutoff away.
+        are at least the cutoff away. A pair of geoms that holds the same pose
+        at every step (a bottle standing by an obstacle) is measured once.
         """
-        m, fk = self.model, self._data
-        cutoff = self.cutoff
         T = qpos.shape[0]
-        arm = self._arm_geoms
-        obstacles = np.flatnonzero(self._is_obstacle)
         # lower bounds (T, arm, obstacle geom) on the distance: bounding sphere to bounding box (or sphere)
         if lower is None:
             lower = self._lower_bounds(G)
+        fixed = self._fixed_geoms(qpos)
+        poser = _Poser(self.model, self._data, qpos)
         out: dict[str, np.ndarray] = {}
-        dist = mujoco.mj_geomDistance
-        fq = fk.qpos
-        posed = -1
-        for name, geoms in self._obstacle_geoms.items():
+        for name in self._obstacle_geoms:
             if names is not None and name not in names:
                 continue
             cols, pair_geom, pair_obst = self._pairs(name)
             lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
-            values = np.full(T, cutoff)
-            near = lb < cutoff
-            for t in np.flatnonzero(near.any(axis=1)).tolist():
-                if posed != t:
-                    fq[:] = qpos[t]
-                    mujoco.mj_kinematics(m, fk)
-                    posed = t
-                best = cutoff
-                # the candidates nearest first; stop once no pair can beat the best found
-                cand = np.flatnonzero(near[t])
-                row = lb[t, cand]
-                order = np.argsort(row)
-                for bound, g, o in zip(row[order].tolist(), pair_geom[cand[order]].tolist(),
-                                       pair_obst[cand[order]].tolist()):
-                    if bound >= best:
-                        break
-                    best = min(best, dist(m, fk, g, o, best, None))
-                values[t] = best
-            out[name] = values
+            near = lb < self.cutoff
+            still = fixed[pair_geom] & fixed[pair_obst]
+            values = self._still_distances(poser, near & still, pair_geom, pair_obst)
+            out[name] = self._nearest(poser, np.where(near & ~still, lb, np.inf), values, pair_geom, pair_obst)
         return out
+
+    def _fixed_geoms(self, qpos: np.ndarray) -> np.ndarray:
+        """(ngeom,) bool: the geoms whose pose is the same at every pose ``qpos`` (T, nq), bit for bit.
+
+        A geom's pose depends only on the ``qpos`` of the joints above it
+        (:func:`_pose_columns`); where those do not change, neither does what
+        ``mj_kinematics`` makes of them.
+        """
+        moves = np.any(qpos != qpos[:1], axis=0)  # (nq,)
+        return ~np.any(self._depends & moves, axis=1)
+
+    def _still_distances(self, poser: "_Poser", near: np.ndarray, pair_geom: np.ndarray,
+                         pair_obst: np.ndarray) -> np.ndarray:
+        """(T,) the smallest distance (capped) of the pairs ``near`` (T, pairs) marks, each a pair that never moves.
+
+        Such a pair's distance is the same at every step: one ``mj_geomDistance`` at the first step it is near.
+        """
+        values = np.full(near.shape[0], self.cutoff)
+        for p in np.flatnonzero(near.any(axis=0)).tolist():
+            rows = near[:, p]
+            poser.pose(int(np.argmax(rows)))
+            d = mujoco.mj_geomDistance(self.model, poser.data, int(pair_geom[p]), int(pair_obst[p]), self.cutoff, None)
+            values[rows] = np.minimum(values[rows], d)
+        return values
+
+    def _nearest(self, poser: "_Poser", lb: np.ndarray, best: np.ndarray, pair_geom: np.ndarray,
+                 pair_obst: np.ndarray) -> np.ndarray:
+        """(T,) ``best`` (T,) lowered to the smallest distance of the pairs whose bound ``lb`` (T, pairs) is below it.
+
+        At each step the candidates are measured nearest bound first, until
+        no pair's bound can beat the best distance found.
+        """
+        best = best.copy()
+        steps = np.flatnonzero(np.any(lb < best[:, None], axis=1))
+        if not steps.size:
+            return best
+        order = np.argsort(lb[steps], axis=1)
+        bounds = np.take_along_axis(lb[steps], order, axis=1).tolist()
+        geoms, obsts = pair_geom[order].tolist(), pair_obst[order].tolist()
+        m, d, dist = self.model, poser.data, mujoco.mj_geomDistance
+        for i, t in enumerate(steps.tolist()):
+            poser.pose(t)
+            b = float(best[t])
+            for bound, g, o in zip(bounds[i], geoms[i], obsts[i]):
+                if bound >= b:
+                    break
+                b = min(b, dist(m, d, g, o, b, None))
+            best[t] = b
+        return best
+
+
+class _Poser:
+    """An ``MjData`` posed at one row of ``qpos`` (T, nq) at a time, ``mj_kinematics`` run only when the row changes."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> None:
+        self.model, self.data, self.qpos = model, data, qpos
+        self._row = -1
+
+    def pose(self, t: int) -> None:
+        """Pose :attr:`data` at row ``t``."""
+        if t != self._row:
+            self.data.qpos[:] = self.qpos[t]
+            mujoco.mj_kinematics(self.model, self.data)
+            self._row = t
+
+
+def _pose_columns(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom, nq) bool: the ``qpos`` entries each geom's world pose depends on (the joints of its body and above).
+
+    A mocap body's pose is ``data.mocap_*``, not ``qpos``: its geoms depend on none.
+    """
+    body_cols = np.zeros((model.nbody, model.nq), dtype=bool)
+    sizes = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4}
+    for b in range(1, model.nbody):
+        if model.body_mocapid[b] < 0:
+            body_cols[b] = body_cols[model.body_parentid[b]]
+        for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
+            adr = model.jnt_qposadr[j]
+            body_cols[b, adr : adr + sizes.get(int(model.jnt_type[j]), 1)] = True
+    return body_cols[model.geom_bodyid]
 
 
 class SelfClearance:

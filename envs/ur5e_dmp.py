@@ -461,8 +461,13 @@ class UR5eDMPEnv(DMPEnvBase):
             if sched is not None and sched.bottle is not None:
                 held = np.zeros_like(outside)
                 held[sched.phases["grasp.close"][1] - 1 : sched.phases.get("place.open", (len(held),))[0]] = True
-                carried = self._carried_table(sched.bottle).clearances(res.qpos, res.geom_centres)["table"]
-                low = np.minimum(low, np.where(held, carried, np.inf))
+                # measured only where it counts: held outside the primitives (before the grasp
+                # the bottle stands on the table, every step near it)
+                rows = np.flatnonzero(held & outside)
+                carried = np.full(held.shape, np.inf)
+                carried[rows] = self._carried_table(sched.bottle).clearances(res.qpos[rows],
+                                                                              res.geom_centres[rows])["table"]
+                low = np.minimum(low, carried)
             table = np.where(outside, np.minimum(table, low), table)
         # measured up to the cutoff; beyond it the table does not bind (it would
         # otherwise cap every task's robustness at the cutoff)
