@@ -161,26 +161,30 @@ class ArmObstacles:
         io, ia = self._is_obstacle, self._is_arm
         return int(np.count_nonzero((io[g1] & ia[g2]) | (io[g2] & ia[g1])))
 
-    def measure(self, qpos: np.ndarray, G: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
-        """:meth:`clearances` and :meth:`contacts` of the same poses, the bounds computed once."""
+    def measure(self, qpos: np.ndarray, G: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """:meth:`clearances` and :meth:`contact_counts` of the same poses, the bounds computed once."""
         if not self.any:
-            return {}, 0
+            return {}, np.zeros(qpos.shape[0], dtype=int)
         lower = self._lower_bounds(G)
-        return self.clearances(qpos, G, lower=lower), self.contacts(qpos, G, lower=lower)
+        return self.clearances(qpos, G, lower=lower), self.contact_counts(qpos, G, lower=lower)
 
     def contacts(self, qpos: np.ndarray, G: np.ndarray, *, lower: np.ndarray | None = None) -> int:
         """Arm-obstacle contacts summed over poses ``qpos`` (T, nq) with geom centres ``G`` (T, ngeom, 3)."""
+        return int(self.contact_counts(qpos, G, lower=lower).sum())
+
+    def contact_counts(self, qpos: np.ndarray, G: np.ndarray, *, lower: np.ndarray | None = None) -> np.ndarray:
+        """(T,) arm-obstacle contacts at each pose ``qpos`` (T, nq) with geom centres ``G`` (T, ngeom, 3)."""
+        counts = np.zeros(qpos.shape[0], dtype=int)
         if not self.any:
-            return 0
+            return counts
         m, d = self.model, self._data
-        total = 0
         for t in np.flatnonzero(self.maybe_contact(G, lower)):
             d.qpos[:] = qpos[t]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
             if d.ncon:
-                total += self.count_contacts(d)
-        return total
+                counts[t] = self.count_contacts(d)
+        return counts
 
     def clearances(self, qpos: np.ndarray, G: np.ndarray, names: Collection[str] | None = None, *,
                    lower: np.ndarray | None = None) -> dict[str, np.ndarray]:

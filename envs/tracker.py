@@ -385,6 +385,18 @@ class CartesianTracker:
         (:meth:`Kinematics.bodies <pibb_tl.envs.kinematics.Kinematics.bodies>`),
         if already computed.
         """
+        return self.measure_stacked([(P, Q, figures)], qpos, frames)[0]
+
+    def measure_stacked(self, episodes: Sequence[tuple[np.ndarray, np.ndarray, tuple]], qpos: np.ndarray,
+                        frames: tuple[np.ndarray, np.ndarray] | None = None) -> list[TrackingResult]:
+        """:meth:`measure` of several episodes at once, their poses stacked one after the other.
+
+        ``episodes``: per episode its ``(P, Q, figures)`` as :meth:`measure`
+        takes them, the ``T_i`` rows of ``P`` adding up to the rows of
+        ``qpos`` (sum T_i, nq). Every measurement is row by row, so each
+        result is bit-identical to :meth:`measure` of its episode alone; the
+        numpy and Python overhead is paid once for the whole batch.
+        """
         frames = self.kinematics.bodies(qpos) if frames is None else frames
         ee = self.kinematics.site_positions(None, [self.site_id], frames=frames)[:, 0]
         G = self.kinematics.geom_positions(frames=frames, geoms=self.measured_geoms)
@@ -392,30 +404,21 @@ class CartesianTracker:
         table = self.table.clearances(qpos, G)["table"] if self.table is not None else None
         pads = self.pads_table.clearances(qpos, G)["table"] if self.pads_table is not None else None
         itself = self.self_clearance.clearance(qpos, G)
-        qs = qpos[:, self.qadr]
-        hits, failures, ik_max = figures
-        errors = np.linalg.norm(ee - P, axis=1)
-        return TrackingResult(
-            ee_positions=ee,
-            planned=P.copy(),
-            joint_targets=Q,
-            joint_positions=qs,
-            tracking_errors=errors,
-            tracking_error_max=float(errors.max()),
-            tracking_error_mean=float(errors.mean()),
-            ik_error_max=ik_max,
-            joint_limit_hits=int(hits),
-            ik_failures=failures,
-            contacts=contacts,
-            unreachable=failures > 0,
-            clearances=clearances,
-            qpos=qpos,
-            table_clearance=table,
-            pads_table_clearance=pads,
-            geom_centres=G,
-            body_frames=frames,
-            self_clearance=itself,
-        )
+        out, start = [], 0
+        for P, Q, (hits, failures, ik_max) in episodes:
+            rows = slice(start, start + P.shape[0])
+            start = rows.stop
+            errors = np.linalg.norm(ee[rows] - P, axis=1)
+            out.append(TrackingResult(
+                ee_positions=ee[rows], planned=P.copy(), joint_targets=Q, joint_positions=qpos[rows, self.qadr],
+                tracking_errors=errors, tracking_error_max=float(errors.max()), tracking_error_mean=float(errors.mean()),
+                ik_error_max=ik_max, joint_limit_hits=int(hits), ik_failures=failures,
+                contacts=int(contacts[rows].sum()), unreachable=failures > 0,
+                clearances={name: c[rows] for name, c in clearances.items()}, qpos=qpos[rows],
+                table_clearance=None if table is None else table[rows],
+                pads_table_clearance=None if pads is None else pads[rows], geom_centres=G[rows],
+                body_frames=(frames[0][rows], frames[1][rows]), self_clearance=itself[rows]))
+        return out
 
     def planned_qpos(self, Q: np.ndarray) -> np.ndarray:
         """The whole model's ``qpos`` (T, nq) with the arm at the planned joints ``Q`` (T, 6).
@@ -444,15 +447,20 @@ class CartesianTracker:
         :attr:`data` is not touched.
         """
         adjust = [None] * len(paths) if adjust is None else list(adjust)
-        out = []
-        for (P, plan), fix in zip(self._plan_all(paths), adjust):
-            qpos = self.planned_qpos(plan.joint_positions)
-            frames = self.kinematics.bodies(qpos)
+        planned = self._plan_all(paths)
+        if not planned:
+            return []
+        # every episode's poses stacked: one forward kinematics and one measurement for the batch
+        qpos = np.concatenate([self.planned_qpos(plan.joint_positions) for _, plan in planned])
+        frames = self.kinematics.bodies(qpos)
+        episodes, start = [], 0
+        for (P, plan), fix in zip(planned, adjust):
+            rows = slice(start, start + P.shape[0])
+            start = rows.stop
             if fix is not None:
-                fix(qpos, frames)
-            out.append(self.measure(P, plan.joint_positions, (plan.limit_hits, plan.failures, plan.error_max), qpos,
-                                    frames))
-        return out
+                fix(qpos[rows], (frames[0][rows], frames[1][rows]))
+            episodes.append((P, plan.joint_positions, (plan.limit_hits, plan.failures, plan.error_max)))
+        return self.measure_stacked(episodes, qpos, frames)
 
     def clearances(self, joint_positions: np.ndarray) -> dict[str, np.ndarray]:
         """Per obstacle, the arm's signed distance (m) to it at arm poses ``joint_positions`` (T, 6).
