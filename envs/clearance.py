@@ -205,7 +205,7 @@ class ArmObstacles:
         # lower bounds (T, arm, obstacle geom) on the distance: bounding sphere to bounding box (or sphere)
         if lower is None:
             lower = self._lower_bounds(G)
-        fixed = self._fixed_geoms(qpos)
+        starts = self._pose_starts(qpos)
         poser = _Poser(self.model, self._data, qpos)
         out: dict[str, np.ndarray] = {}
         for name in self._obstacle_geoms:
@@ -214,34 +214,59 @@ class ArmObstacles:
             cols, pair_geom, pair_obst = self._pairs(name)
             lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
             near = lb < self.cutoff
-            still = fixed[pair_geom] & fixed[pair_obst]
-            values = self._still_distances(poser, near & still, pair_geom, pair_obst)
-            out[name] = self._nearest(poser, np.where(near & ~still, lb, np.inf), values, pair_geom, pair_obst)
+            values, held = self._run_distances(poser, near, starts[:, pair_geom] | starts[:, pair_obst],
+                                               pair_geom, pair_obst)
+            out[name] = self._nearest(poser, np.where(near & ~held, lb, np.inf), values, pair_geom, pair_obst)
         return out
 
-    def _fixed_geoms(self, qpos: np.ndarray) -> np.ndarray:
-        """(ngeom,) bool: the geoms whose pose is the same at every pose ``qpos`` (T, nq), bit for bit.
+    def _pose_starts(self, qpos: np.ndarray) -> np.ndarray:
+        """(T, ngeom) bool: the steps at which a geom takes a pose other than the step before's (the first: all).
 
         A geom's pose depends only on the ``qpos`` of the joints above it
         (:func:`_pose_columns`); where those do not change, neither does what
-        ``mj_kinematics`` makes of them.
+        ``mj_kinematics`` makes of them, bit for bit. Only the geoms measured
+        here are filled in (the others read False after the first step).
         """
-        moves = np.any(qpos != qpos[:1], axis=0)  # (nq,)
-        return ~np.any(self._depends & moves, axis=1)
+        T, geoms = qpos.shape[0], self.geoms
+        starts = np.zeros((T, self.model.ngeom), dtype=bool)
+        starts[:1] = True
+        moved = qpos[1:] != qpos[:-1]
+        cols = np.flatnonzero(moved.any(axis=0))
+        # each step's moved columns as the bits of an integer, 62 columns at a time: no BLAS
+        # product (whose threads would spin on the second core) and no loop over geoms
+        for k in range(0, cols.size, 62):
+            c = cols[k : k + 62]
+            weight = np.left_shift(1, np.arange(c.size, dtype=np.int64))
+            step_bits = (moved[:, c] * weight).sum(axis=1)
+            geom_bits = (self._depends[geoms][:, c] * weight).sum(axis=1)
+            starts[1:, geoms] |= (step_bits[:, None] & geom_bits) != 0
+        return starts
 
-    def _still_distances(self, poser: "_Poser", near: np.ndarray, pair_geom: np.ndarray,
-                         pair_obst: np.ndarray) -> np.ndarray:
-        """(T,) the smallest distance (capped) of the pairs ``near`` (T, pairs) marks, each a pair that never moves.
+    def _run_distances(self, poser: "_Poser", near: np.ndarray, starts: np.ndarray, pair_geom: np.ndarray,
+                       pair_obst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs that hold their pose over long runs of steps (a bottle standing by an obstacle), measured once a run.
 
-        Such a pair's distance is the same at every step: one ``mj_geomDistance`` at the first step it is near.
+        ``near`` (T, pairs): where a pair's bound is below the cutoff;
+        ``starts`` (T, pairs): where one of its geoms takes a new pose
+        (:meth:`_pose_starts`), which starts a run. Returns the smallest of
+        those pairs' distances at each step (T,) (capped) and the pairs so
+        measured (pairs,) bool: those with at least four near steps a run
+        (the others are left to :meth:`_nearest`).
         """
         values = np.full(near.shape[0], self.cutoff)
-        for p in np.flatnonzero(near.any(axis=0)).tolist():
-            rows = near[:, p]
-            poser.pose(int(np.argmax(rows)))
-            d = mujoco.mj_geomDistance(self.model, poser.data, int(pair_geom[p]), int(pair_obst[p]), self.cutoff, None)
-            values[rows] = np.minimum(values[rows], d)
-        return values
+        counts = near.sum(axis=0)
+        held = (counts > 0) & (4 * starts.sum(axis=0) <= counts)
+        for p in np.flatnonzero(held).tolist():
+            rows = np.flatnonzero(near[:, p])
+            run = np.cumsum(starts[:, p])[rows]
+            ids, first = np.unique(run, return_index=True)
+            d = np.empty(ids.size)
+            for i, t in enumerate(rows[first].tolist()):
+                poser.pose(t)
+                d[i] = mujoco.mj_geomDistance(self.model, poser.data, int(pair_geom[p]), int(pair_obst[p]),
+                                              self.cutoff, None)
+            values[rows] = np.minimum(values[rows], d[np.searchsorted(ids, run)])
+        return values, held
 
     def _nearest(self, poser: "_Poser", lb: np.ndarray, best: np.ndarray, pair_geom: np.ndarray,
                  pair_obst: np.ndarray) -> np.ndarray:
