@@ -187,11 +187,14 @@ class ArmObstacles:
         return counts
 
     def clearances(self, qpos: np.ndarray, G: np.ndarray, names: Collection[str] | None = None, *,
-                   lower: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   lower: np.ndarray | None = None,
+                   where: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Per obstacle, the arm's signed distance (m) to it at each pose ``qpos`` (T, nq).
 
         ``G`` (T, ngeom, 3) are the geom centres at those poses; ``names``
-        the obstacles to measure (default all). The value is
+        the obstacles to measure (default all); ``where``: per obstacle, the
+        steps (T,) bool at which it is measured (default all; the others
+        read the cutoff). The value is
         the smallest ``mj_geomDistance`` between a moving collision geom and
         the obstacle's geoms, negative when they overlap, capped at
         :attr:`cutoff`.
@@ -214,6 +217,8 @@ class ArmObstacles:
             cols, pair_geom, pair_obst = self._pairs(name)
             lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
             near = lb < self.cutoff
+            if where is not None and name in where:
+                near &= where[name][:, None]
             values, held = self._run_distances(poser, near, starts[:, pair_geom] | starts[:, pair_obst],
                                                pair_geom, pair_obst)
             out[name] = self._nearest(poser, np.where(near & ~held, lb, np.inf), values, pair_geom, pair_obst)

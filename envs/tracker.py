@@ -385,17 +385,19 @@ class CartesianTracker:
         (:meth:`Kinematics.bodies <pibb_tl.envs.kinematics.Kinematics.bodies>`),
         if already computed.
         """
-        return self.measure_stacked([(P, Q, figures)], qpos, frames)[0]
+        return self.measure_stacked([(P, Q, figures)], qpos, frames)[0][0]
 
     def measure_stacked(self, episodes: Sequence[tuple[np.ndarray, np.ndarray, tuple]], qpos: np.ndarray,
-                        frames: tuple[np.ndarray, np.ndarray] | None = None) -> list[TrackingResult]:
+                        frames: tuple[np.ndarray, np.ndarray] | None = None
+                        ) -> tuple[list[TrackingResult], np.ndarray]:
         """:meth:`measure` of several episodes at once, their poses stacked one after the other.
 
         ``episodes``: per episode its ``(P, Q, figures)`` as :meth:`measure`
         takes them, the ``T_i`` rows of ``P`` adding up to the rows of
         ``qpos`` (sum T_i, nq). Every measurement is row by row, so each
         result is bit-identical to :meth:`measure` of its episode alone; the
-        numpy and Python overhead is paid once for the whole batch.
+        numpy and Python overhead is paid once for the whole batch. Returns
+        the results and the stacked geom centres (sum T_i, ngeom, 3).
         """
         frames = self.kinematics.bodies(qpos) if frames is None else frames
         ee = self.kinematics.site_positions(None, [self.site_id], frames=frames)[:, 0]
@@ -418,7 +420,7 @@ class CartesianTracker:
                 table_clearance=None if table is None else table[rows],
                 pads_table_clearance=None if pads is None else pads[rows], geom_centres=G[rows],
                 body_frames=(frames[0][rows], frames[1][rows]), self_clearance=itself[rows]))
-        return out
+        return out, G
 
     def planned_qpos(self, Q: np.ndarray) -> np.ndarray:
         """The whole model's ``qpos`` (T, nq) with the arm at the planned joints ``Q`` (T, 6).
@@ -446,10 +448,20 @@ class CartesianTracker:
         frames in place before they are measured (a carried bottle).
         :attr:`data` is not touched.
         """
+        return self.track_kinematic_stacked(paths, adjust)[0]
+
+    def track_kinematic_stacked(self, paths: Sequence[np.ndarray],
+                                adjust: Sequence[Callable[[np.ndarray, tuple], None] | None] | None = None
+                                ) -> tuple[list[TrackingResult], np.ndarray, np.ndarray]:
+        """:meth:`track_kinematic_batch`, with every episode's poses (sum T_i, nq) and geom centres (sum T_i, ngeom, 3).
+
+        Stacked one episode after the other, as :meth:`measure_stacked`
+        measured them: for further measurements of the whole batch at once.
+        """
         adjust = [None] * len(paths) if adjust is None else list(adjust)
         planned = self._plan_all(paths)
         if not planned:
-            return []
+            return [], np.empty((0, self.model.nq)), np.empty((0, self.model.ngeom, 3))
         # every episode's poses stacked: one forward kinematics and one measurement for the batch
         qpos = np.concatenate([self.planned_qpos(plan.joint_positions) for _, plan in planned])
         frames = self.kinematics.bodies(qpos)
@@ -460,7 +472,8 @@ class CartesianTracker:
             if fix is not None:
                 fix(qpos[rows], (frames[0][rows], frames[1][rows]))
             episodes.append((P, plan.joint_positions, (plan.limit_hits, plan.failures, plan.error_max)))
-        return self.measure_stacked(episodes, qpos, frames)
+        results, G = self.measure_stacked(episodes, qpos, frames)
+        return results, qpos, G
 
     def clearances(self, joint_positions: np.ndarray) -> dict[str, np.ndarray]:
         """Per obstacle, the arm's signed distance (m) to it at arm poses ``joint_positions`` (T, 6).

@@ -361,7 +361,7 @@ class UR5eDMPEnv(DMPEnvBase):
                 viewer.play_step(t, dt)  # data is self.data, the viewer's, at step t
 
         if self.fidelity == "kinematic":
-            res = self._kinematic([targets], [sched])[0]
+            res, bottles = self._kinematic([targets], [sched])[0]
             if callback is not None:
                 d = self.data
                 for t, q in enumerate(res.qpos):
@@ -369,9 +369,9 @@ class UR5eDMPEnv(DMPEnvBase):
                     mujoco.mj_forward(self.model, d)
                     callback(t, d)
         else:
-            res = self.tracker.track(targets, callback=callback, extra_controls=extra)
+            res, bottles = self.tracker.track(targets, callback=callback, extra_controls=extra), None
         self._trail = [res.ee_positions]
-        return self._tracking_info(res, sched)
+        return self._tracking_info(res, sched, bottles)
 
     def _execute_batch(self, planned: list[np.ndarray]) -> list[tuple[np.ndarray, dict[str, Any]]]:
         """All episodes at once: the physics on the rollout threads (bit-identical to one by one)."""
@@ -380,30 +380,65 @@ class UR5eDMPEnv(DMPEnvBase):
         if self.fidelity == "kinematic":
             results = self._kinematic([t for t, _, _ in scheduled], [s for _, s, _ in scheduled])
         else:
-            results = self.tracker.track_batch([t for t, _, _ in scheduled], nthread=self.nthread,
-                                               extra_controls=[x for *_, x in scheduled])
+            results = [(r, None) for r in self.tracker.track_batch(
+                [t for t, _, _ in scheduled], nthread=self.nthread, extra_controls=[x for *_, x in scheduled])]
         if results:
-            self._trail = [results[-1].ee_positions]
-        return [self._tracking_info(r, s) for r, (_, s, _) in zip(results, scheduled)]
+            self._trail = [results[-1][0].ee_positions]
+        return [self._tracking_info(r, s, b) for (r, b), (_, s, _) in zip(results, scheduled)]
 
     def _kinematic(self, targets: list[np.ndarray], scheds: list[grasp.Schedule | None]) -> list:
-        """The kinematic episodes of scheduled targets: the IK plan, a carried bottle riding with the pads."""
+        """The kinematic episodes of scheduled targets: the IK plan, a carried bottle riding with the pads.
+
+        Per episode ``(result, bottles)``, ``bottles`` as :meth:`_stacked_bottles`
+        gives them (None without objects).
+        """
         objects, model = self.objects, self.model
         kin = self.tracker.kinematics
         adjust = [None if s is None else (lambda q, f, s=s: grasp.carry(model, q, s, objects, kin, f)) for s in scheds]
-        return self.tracker.track_kinematic_batch(targets, adjust)
+        results, qpos, G = self.tracker.track_kinematic_stacked(targets, adjust)
+        if objects is None:
+            return [(r, None) for r in results]
+        return list(zip(results, self._stacked_bottles(results, scheds, qpos, G)))
 
-    def _tracking_info(self, res, sched: grasp.Schedule | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def _stacked_bottles(self, results: list, scheds: list[grasp.Schedule], qpos: np.ndarray,
+                         G: np.ndarray) -> list[tuple[np.ndarray, tuple[str, ...]]]:
+        """Per kinematic episode: its carried bottle's table clearance (N,) and the other bottles the robot overlaps.
+
+        Measured for the whole batch at once on its stacked poses ``qpos`` and
+        geom centres ``G`` (the tracker's), each row as
+        :meth:`_carried_clearance` and :meth:`_touched_bottles` would alone.
+        """
+        if self._bottles is None:
+            # only whether they overlap matters: a tiny cutoff prunes nearly every pair
+            self._bottles = ArmObstacles(self.model, 1e-4, groups=self._bottle_geoms, moving=self.tracker.robot_geoms)
+        ends = np.cumsum([r.qpos.shape[0] for r in results])
+        spans = [slice(e - r.qpos.shape[0], e) for e, r in zip(ends.tolist(), results)]
+        carried = np.full(qpos.shape[0], np.inf)
+        carriers: dict[str, list[np.ndarray]] = {}
+        fetched = np.zeros((qpos.shape[0], len(self._bottle_geoms)), dtype=bool)
+        for rows, sched in zip(spans, scheds):
+            if sched.bottle is not None:
+                carriers.setdefault(sched.bottle, []).append(rows.start + np.flatnonzero(self._carried_rows(sched)))
+                fetched[rows, list(self._bottle_geoms).index(sched.bottle)] = True
+        for bottle, rows in carriers.items():
+            rows = np.concatenate(rows)
+            carried[rows] = self._carried_table(bottle).clearances(qpos[rows], G[rows])["table"]
+        near = self._bottles.clearances(qpos, G, where={n: ~fetched[:, i] for i, n in enumerate(self._bottle_geoms)})
+        return [(carried[rows], tuple(sorted(n for n, c in near.items() if c[rows].min() < 0.0))) for rows in spans]
+
+    def _tracking_info(self, res, sched: grasp.Schedule | None = None,
+                       bottles: tuple[np.ndarray, tuple[str, ...]] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """An episode's observation and ``info``; ``bottles``: the kinematic fidelity's, from :meth:`_stacked_bottles`."""
         D = self.task.dimension
         extra: dict[str, Any] = {}
-        table = self._table_signal(res, sched)
+        table = self._table_signal(res, sched, None if bottles is None else bottles[0])
         itself = res.self_clearance if res.self_clearance is not None else np.full(table.shape, np.inf)
         speeds = np.abs(np.diff(res.joint_positions, axis=0)) / self.dt  # every executed step (rad/s)
         peak = float(speeds.max()) if speeds.size else 0.0
         over = int(np.count_nonzero(np.any(speeds > JOINT_SPEED_LIMIT, axis=1)))
         if sched is not None:
             # one row per DMP sample; a primitive's clearances count at the sample it follows
-            extra = self._objects_info(res, sched)
+            extra = self._objects_info(res, sched, None if bottles is None else bottles[1])
             k = sched.samples
             res = res._replace(
                 ee_positions=res.ee_positions[k], planned=res.planned[k], joint_targets=res.joint_targets[k],
@@ -442,43 +477,37 @@ class UR5eDMPEnv(DMPEnvBase):
         }
         return achieved, info
 
-    def _table_signal(self, res, sched: grasp.Schedule | None) -> np.ndarray:
+    def _table_signal(self, res, sched: grasp.Schedule | None, carried: np.ndarray | None = None) -> np.ndarray:
         """(N,) the robot's clearance from the table top at every executed step (m, capped).
 
         Every link and the gripper count; the finger pads, and the carried
         bottle between the grasp and the place, only outside the grasp and
         place primitives, which reach down to the table on purpose.
+        ``carried``: the carried bottle's clearance (:meth:`_carried_clearance`), if already measured.
         """
         if res.table_clearance is None:
             return np.full(res.ee_positions.shape[0], np.inf)
         table = res.table_clearance
         pads = res.pads_table_clearance
         if pads is not None:
-            outside = np.ones(table.shape[0], dtype=bool)
-            for a, b in (sched.phases.values() if sched is not None else ()):
-                outside[a:b] = False
+            outside = _outside_primitives(sched, table.shape[0])
             low = pads
             if sched is not None and sched.bottle is not None:
-                held = np.zeros_like(outside)
-                held[sched.phases["grasp.close"][1] - 1 : sched.phases.get("place.open", (len(held),))[0]] = True
-                # measured only where it counts: held outside the primitives (before the grasp
-                # the bottle stands on the table, every step near it)
-                rows = np.flatnonzero(held & outside)
-                carried = np.full(held.shape, np.inf)
-                carried[rows] = self._carried_table(sched.bottle).clearances(res.qpos[rows],
-                                                                              res.geom_centres[rows])["table"]
-                low = np.minimum(low, carried)
+                low = np.minimum(low, self._carried_clearance(res, sched) if carried is None else carried)
             table = np.where(outside, np.minimum(table, low), table)
         # measured up to the cutoff; beyond it the table does not bind (it would
         # otherwise cap every task's robustness at the cutoff)
         return np.where(table >= self.tracker.table_cutoff, np.inf, table)
 
-    def _objects_info(self, res, sched: grasp.Schedule) -> dict[str, Any]:
-        """The bottles' outcome and the whole executed episode of a task with objects."""
+    def _objects_info(self, res, sched: grasp.Schedule, touched: tuple[str, ...] | None = None) -> dict[str, Any]:
+        """The bottles' outcome and the whole executed episode of a task with objects.
+
+        ``touched``: the kinematic fidelity's :meth:`_touched_bottles`, if already measured.
+        """
         out = grasp.outcome(self.model, res.qpos, sched, self.objects, self.tracker.kinematics, res.body_frames)
         if self.fidelity == "kinematic":
             # no bottle moves unless carried: one the robot touches counts as disturbed
-            out = out._replace(disturbed=self._touched_bottles(res, sched))
+            out = out._replace(disturbed=self._touched_bottles(res, sched) if touched is None else touched)
         return {
             "grasped": out.grasped,
             "placed": out.placed,
@@ -492,6 +521,26 @@ class UR5eDMPEnv(DMPEnvBase):
             "executed": grasp.Executed(res.ee_positions, res.joint_positions, res.planned, sched.gripper,
                                        dict(sched.phases), sched.samples),
         }
+
+    @staticmethod
+    def _carried_rows(sched: grasp.Schedule) -> np.ndarray:
+        """(N,) bool: the executed steps at which the carried bottle's table clearance counts.
+
+        Held (from the end of the grasp's close to the place's open) and
+        outside the primitives: before the grasp the bottle stands on the
+        table, every step near it, and none of those steps counts.
+        """
+        n = sched.points.shape[0]
+        held = np.zeros(n, dtype=bool)
+        held[sched.phases["grasp.close"][1] - 1 : sched.phases.get("place.open", (n,))[0]] = True
+        return held & _outside_primitives(sched, n)
+
+    def _carried_clearance(self, res, sched: grasp.Schedule) -> np.ndarray:
+        """(N,) the carried bottle's clearance from the table top (m, capped) where it counts, ``inf`` elsewhere."""
+        rows = np.flatnonzero(self._carried_rows(sched))
+        carried = np.full(sched.points.shape[0], np.inf)
+        carried[rows] = self._carried_table(sched.bottle).clearances(res.qpos[rows], res.geom_centres[rows])["table"]
+        return carried
 
     def _carried_table(self, bottle: str) -> ArmObstacles:
         """The clearance of bottle ``bottle``'s geoms from the table top (built once per bottle)."""
@@ -565,3 +614,11 @@ class UR5eDMPEnv(DMPEnvBase):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+def _outside_primitives(sched: grasp.Schedule | None, n: int) -> np.ndarray:
+    """(n,) bool: the executed steps outside every primitive phase of ``sched`` (all without one)."""
+    outside = np.ones(n, dtype=bool)
+    for a, b in (sched.phases.values() if sched is not None else ()):
+        outside[a:b] = False
+    return outside
