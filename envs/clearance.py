@@ -122,11 +122,23 @@ class ArmObstacles:
         if not self._filter:
             return np.full((G.shape[0], self._arm_geoms.size, obst.size), -np.inf)
         p = G[:, self._arm_geoms, None, :]  # (T, arm, 1, 3)
+        # in place where it can be: these arrays are (T, arm, obstacle geoms, 3), T every step of a batch
         if self._filter == "spheres":
             gap = p - G[:, None, obst, :]
-            return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - self._obst_radius - _SLACK
-        gap = np.maximum(np.abs(p - self._obst_center) - self._obst_half, 0.0)  # (T, arm, obst, 3)
-        return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - _SLACK
+            d = np.einsum("...i,...i->...", gap, gap)
+            np.sqrt(d, out=d)
+            d -= self._arm_radius[:, None]
+            d -= self._obst_radius
+        else:
+            gap = p - self._obst_center
+            np.abs(gap, out=gap)
+            gap -= self._obst_half
+            np.maximum(gap, 0.0, out=gap)
+            d = np.einsum("...i,...i->...", gap, gap)
+            np.sqrt(d, out=d)
+            d -= self._arm_radius[:, None]
+        d -= _SLACK
+        return d
 
     def _pairs(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Obstacle ``name``'s columns in the bounds, and the (arm geom, obstacle geom) of each pair (cached)."""
