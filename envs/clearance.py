@@ -8,6 +8,9 @@ Both measurements are exact where they matter and cheap elsewhere: static
 obstacle geoms get their world bounding box and arm geoms their bounding
 sphere, and only the poses at which a sphere comes near a box are handed to
 MuJoCo (``mj_collision`` for contacts, ``mj_geomDistance`` for distances).
+A pair of geoms that holds its pose over a run of steps (a bottle standing by
+an obstacle) is measured once a run. Every measurement is step by step, so
+poses of several episodes stacked give each episode's values bit for bit.
 """
 
 from __future__ import annotations

@@ -406,7 +406,8 @@ class UR5eDMPEnv(DMPEnvBase):
 
         Measured for the whole batch at once on its stacked poses ``qpos`` and
         geom centres ``G`` (the tracker's), each row as
-        :meth:`_carried_clearance` and :meth:`_touched_bottles` would alone.
+        :meth:`_carried_clearance` would alone; the bottles but the one
+        fetched that the robot's geometry overlaps at some step count as touched.
         """
         if self._bottles is None:
             # only whether they overlap matters: a tiny cutoff prunes nearly every pair
@@ -502,12 +503,12 @@ class UR5eDMPEnv(DMPEnvBase):
     def _objects_info(self, res, sched: grasp.Schedule, touched: tuple[str, ...] | None = None) -> dict[str, Any]:
         """The bottles' outcome and the whole executed episode of a task with objects.
 
-        ``touched``: the kinematic fidelity's :meth:`_touched_bottles`, if already measured.
+        ``touched``: the kinematic fidelity's touched bottles (:meth:`_stacked_bottles`).
         """
         out = grasp.outcome(self.model, res.qpos, sched, self.objects, self.tracker.kinematics, res.body_frames)
         if self.fidelity == "kinematic":
             # no bottle moves unless carried: one the robot touches counts as disturbed
-            out = out._replace(disturbed=self._touched_bottles(res, sched) if touched is None else touched)
+            out = out._replace(disturbed=touched)
         return {
             "grasped": out.grasped,
             "placed": out.placed,
@@ -551,14 +552,6 @@ class UR5eDMPEnv(DMPEnvBase):
             found = self._carried[bottle] = ArmObstacles(m, self.tracker.table_cutoff, groups={"table": [table]},
                                                          moving=np.isin(np.arange(m.ngeom), self._bottle_geoms[bottle]))
         return found
-
-    def _touched_bottles(self, res, sched: grasp.Schedule) -> tuple[str, ...]:
-        """The bottles, but the one fetched, that the robot's geometry overlaps at some executed step."""
-        if self._bottles is None:
-            # only whether they overlap matters: a tiny cutoff prunes nearly every pair
-            self._bottles = ArmObstacles(self.model, 1e-4, groups=self._bottle_geoms, moving=self.tracker.robot_geoms)
-        near = self._bottles.clearances(res.qpos, res.geom_centres, [n for n in self._bottle_geoms if n != sched.bottle])
-        return tuple(sorted(n for n, c in near.items() if c.min() < 0.0))
 
     def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
         info = super()._score(planned, executed, extra)
