@@ -8,6 +8,9 @@ Both measurements are exact where they matter and cheap elsewhere: static
 obstacle geoms get their world bounding box and arm geoms their bounding
 sphere, and only the poses at which a sphere comes near a box are handed to
 MuJoCo (``mj_collision`` for contacts, ``mj_geomDistance`` for distances).
+A pair of geoms that holds its pose over a run of steps (a bottle standing by
+an obstacle) is measured once a run. Every measurement is step by step, so
+poses of several episodes stacked give each episode's values bit for bit.
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ class ArmObstacles:
         #: True when the model has any obstacle geom.
         self.any = bool(is_obst.any())
         self._pair_cache: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._depends = _pose_columns(model)
         self._init_filter()
 
     @property
@@ -121,11 +125,23 @@ class ArmObstacles:
         if not self._filter:
             return np.full((G.shape[0], self._arm_geoms.size, obst.size), -np.inf)
         p = G[:, self._arm_geoms, None, :]  # (T, arm, 1, 3)
+        # in place where it can be: these arrays are (T, arm, obstacle geoms, 3), T every step of a batch
         if self._filter == "spheres":
             gap = p - G[:, None, obst, :]
-            return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - self._obst_radius - _SLACK
-        gap = np.maximum(np.abs(p - self._obst_center) - self._obst_half, 0.0)  # (T, arm, obst, 3)
-        return np.sqrt(np.einsum("...i,...i->...", gap, gap)) - self._arm_radius[:, None] - _SLACK
+            d = np.einsum("...i,...i->...", gap, gap)
+            np.sqrt(d, out=d)
+            d -= self._arm_radius[:, None]
+            d -= self._obst_radius
+        else:
+            gap = p - self._obst_center
+            np.abs(gap, out=gap)
+            gap -= self._obst_half
+            np.maximum(gap, 0.0, out=gap)
+            d = np.einsum("...i,...i->...", gap, gap)
+            np.sqrt(d, out=d)
+            d -= self._arm_radius[:, None]
+        d -= _SLACK
+        return d
 
     def _pairs(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Obstacle ``name``'s columns in the bounds, and the (arm geom, obstacle geom) of each pair (cached)."""
@@ -160,78 +176,173 @@ class ArmObstacles:
         io, ia = self._is_obstacle, self._is_arm
         return int(np.count_nonzero((io[g1] & ia[g2]) | (io[g2] & ia[g1])))
 
-    def measure(self, qpos: np.ndarray, G: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
-        """:meth:`clearances` and :meth:`contacts` of the same poses, the bounds computed once."""
+    def measure(self, qpos: np.ndarray, G: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """:meth:`clearances` and :meth:`contact_counts` of the same poses, the bounds computed once."""
         if not self.any:
-            return {}, 0
+            return {}, np.zeros(qpos.shape[0], dtype=int)
         lower = self._lower_bounds(G)
-        return self.clearances(qpos, G, lower=lower), self.contacts(qpos, G, lower=lower)
+        return self.clearances(qpos, G, lower=lower), self.contact_counts(qpos, G, lower=lower)
 
     def contacts(self, qpos: np.ndarray, G: np.ndarray, *, lower: np.ndarray | None = None) -> int:
         """Arm-obstacle contacts summed over poses ``qpos`` (T, nq) with geom centres ``G`` (T, ngeom, 3)."""
+        return int(self.contact_counts(qpos, G, lower=lower).sum())
+
+    def contact_counts(self, qpos: np.ndarray, G: np.ndarray, *, lower: np.ndarray | None = None) -> np.ndarray:
+        """(T,) arm-obstacle contacts at each pose ``qpos`` (T, nq) with geom centres ``G`` (T, ngeom, 3)."""
+        counts = np.zeros(qpos.shape[0], dtype=int)
         if not self.any:
-            return 0
+            return counts
         m, d = self.model, self._data
-        total = 0
         for t in np.flatnonzero(self.maybe_contact(G, lower)):
             d.qpos[:] = qpos[t]
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
             if d.ncon:
-                total += self.count_contacts(d)
-        return total
+                counts[t] = self.count_contacts(d)
+        return counts
 
     def clearances(self, qpos: np.ndarray, G: np.ndarray, names: Collection[str] | None = None, *,
-                   lower: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   lower: np.ndarray | None = None,
+                   where: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Per obstacle, the arm's signed distance (m) to it at each pose ``qpos`` (T, nq).
 
         ``G`` (T, ngeom, 3) are the geom centres at those poses; ``names``
-        the obstacles to measure (default all). The value is
+        the obstacles to measure (default all); ``where``: per obstacle, the
+        steps (T,) bool at which it is measured (default all; the others
+        read the cutoff). The value is
         the smallest ``mj_geomDistance`` between a moving collision geom and
         the obstacle's geoms, negative when they overlap, capped at
         :attr:`cutoff`.
 
         Only steps at which some arm geom's bounding sphere comes within the
         cutoff of the obstacle's bounding box are measured exactly; the others
-        are at least the cutoff away.
+        are at least the cutoff away. A pair of geoms that holds the same pose
+        at every step (a bottle standing by an obstacle) is measured once.
         """
-        m, fk = self.model, self._data
-        cutoff = self.cutoff
         T = qpos.shape[0]
-        arm = self._arm_geoms
-        obstacles = np.flatnonzero(self._is_obstacle)
         # lower bounds (T, arm, obstacle geom) on the distance: bounding sphere to bounding box (or sphere)
         if lower is None:
             lower = self._lower_bounds(G)
+        starts = self._pose_starts(qpos)
+        poser = _Poser(self.model, self._data, qpos)
         out: dict[str, np.ndarray] = {}
-        dist = mujoco.mj_geomDistance
-        fq = fk.qpos
-        posed = -1
-        for name, geoms in self._obstacle_geoms.items():
+        for name in self._obstacle_geoms:
             if names is not None and name not in names:
                 continue
             cols, pair_geom, pair_obst = self._pairs(name)
             lb = lower[:, :, cols].reshape(T, -1)               # (T, arm x geoms of this obstacle)
-            values = np.full(T, cutoff)
-            near = lb < cutoff
-            for t in np.flatnonzero(near.any(axis=1)).tolist():
-                if posed != t:
-                    fq[:] = qpos[t]
-                    mujoco.mj_kinematics(m, fk)
-                    posed = t
-                best = cutoff
-                # the candidates nearest first; stop once no pair can beat the best found
-                cand = np.flatnonzero(near[t])
-                row = lb[t, cand]
-                order = np.argsort(row)
-                for bound, g, o in zip(row[order].tolist(), pair_geom[cand[order]].tolist(),
-                                       pair_obst[cand[order]].tolist()):
-                    if bound >= best:
-                        break
-                    best = min(best, dist(m, fk, g, o, best, None))
-                values[t] = best
-            out[name] = values
+            near = lb < self.cutoff
+            if where is not None and name in where:
+                near &= where[name][:, None]
+            values, held = self._run_distances(poser, near, starts[:, pair_geom] | starts[:, pair_obst],
+                                               pair_geom, pair_obst)
+            out[name] = self._nearest(poser, np.where(near & ~held, lb, np.inf), values, pair_geom, pair_obst)
         return out
+
+    def _pose_starts(self, qpos: np.ndarray) -> np.ndarray:
+        """(T, ngeom) bool: the steps at which a geom takes a pose other than the step before's (the first: all).
+
+        A geom's pose depends only on the ``qpos`` of the joints above it
+        (:func:`_pose_columns`); where those do not change, neither does what
+        ``mj_kinematics`` makes of them, bit for bit. Only the geoms measured
+        here are filled in (the others read False after the first step).
+        """
+        T, geoms = qpos.shape[0], self.geoms
+        starts = np.zeros((T, self.model.ngeom), dtype=bool)
+        starts[:1] = True
+        moved = qpos[1:] != qpos[:-1]
+        cols = np.flatnonzero(moved.any(axis=0))
+        # each step's moved columns as the bits of an integer, 62 columns at a time: no BLAS
+        # product (whose threads would spin on the second core) and no loop over geoms
+        for k in range(0, cols.size, 62):
+            c = cols[k : k + 62]
+            weight = np.left_shift(1, np.arange(c.size, dtype=np.int64))
+            step_bits = (moved[:, c] * weight).sum(axis=1)
+            geom_bits = (self._depends[geoms][:, c] * weight).sum(axis=1)
+            starts[1:, geoms] |= (step_bits[:, None] & geom_bits) != 0
+        return starts
+
+    def _run_distances(self, poser: "_Poser", near: np.ndarray, starts: np.ndarray, pair_geom: np.ndarray,
+                       pair_obst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs that hold their pose over long runs of steps (a bottle standing by an obstacle), measured once a run.
+
+        ``near`` (T, pairs): where a pair's bound is below the cutoff;
+        ``starts`` (T, pairs): where one of its geoms takes a new pose
+        (:meth:`_pose_starts`), which starts a run. Returns the smallest of
+        those pairs' distances at each step (T,) (capped) and the pairs so
+        measured (pairs,) bool: those with at least four near steps a run
+        (the others are left to :meth:`_nearest`).
+        """
+        values = np.full(near.shape[0], self.cutoff)
+        counts = near.sum(axis=0)
+        held = (counts > 0) & (4 * starts.sum(axis=0) <= counts)
+        for p in np.flatnonzero(held).tolist():
+            rows = np.flatnonzero(near[:, p])
+            run = np.cumsum(starts[:, p])[rows]
+            ids, first = np.unique(run, return_index=True)
+            d = np.empty(ids.size)
+            for i, t in enumerate(rows[first].tolist()):
+                poser.pose(t)
+                d[i] = mujoco.mj_geomDistance(self.model, poser.data, int(pair_geom[p]), int(pair_obst[p]),
+                                              self.cutoff, None)
+            values[rows] = np.minimum(values[rows], d[np.searchsorted(ids, run)])
+        return values, held
+
+    def _nearest(self, poser: "_Poser", lb: np.ndarray, best: np.ndarray, pair_geom: np.ndarray,
+                 pair_obst: np.ndarray) -> np.ndarray:
+        """(T,) ``best`` (T,) lowered to the smallest distance of the pairs whose bound ``lb`` (T, pairs) is below it.
+
+        At each step the candidates are measured nearest bound first, until
+        no pair's bound can beat the best distance found.
+        """
+        best = best.copy()
+        steps = np.flatnonzero(np.any(lb < best[:, None], axis=1))
+        if not steps.size:
+            return best
+        order = np.argsort(lb[steps], axis=1)
+        bounds = np.take_along_axis(lb[steps], order, axis=1).tolist()
+        geoms, obsts = pair_geom[order].tolist(), pair_obst[order].tolist()
+        m, d, dist = self.model, poser.data, mujoco.mj_geomDistance
+        for i, t in enumerate(steps.tolist()):
+            poser.pose(t)
+            b = float(best[t])
+            for bound, g, o in zip(bounds[i], geoms[i], obsts[i]):
+                if bound >= b:
+                    break
+                b = min(b, dist(m, d, g, o, b, None))
+            best[t] = b
+        return best
+
+
+class _Poser:
+    """An ``MjData`` posed at one row of ``qpos`` (T, nq) at a time, ``mj_kinematics`` run only when the row changes."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> None:
+        self.model, self.data, self.qpos = model, data, qpos
+        self._row = -1
+
+    def pose(self, t: int) -> None:
+        """Pose :attr:`data` at row ``t``."""
+        if t != self._row:
+            self.data.qpos[:] = self.qpos[t]
+            mujoco.mj_kinematics(self.model, self.data)
+            self._row = t
+
+
+def _pose_columns(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom, nq) bool: the ``qpos`` entries each geom's world pose depends on (the joints of its body and above).
+
+    A mocap body's pose is ``data.mocap_*``, not ``qpos``: its geoms depend on none.
+    """
+    body_cols = np.zeros((model.nbody, model.nq), dtype=bool)
+    sizes = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4}
+    for b in range(1, model.nbody):
+        if model.body_mocapid[b] < 0:
+            body_cols[b] = body_cols[model.body_parentid[b]]
+        for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
+            adr = model.jnt_qposadr[j]
+            body_cols[b, adr : adr + sizes.get(int(model.jnt_type[j]), 1)] = True
+    return body_cols[model.geom_bodyid]
 
 
 class SelfClearance:
