@@ -504,6 +504,43 @@ class AnalyticIK:
         Q[rows[b_i], t_i] = rep[b_i, t_i]
         return bad
 
+    def _walk(self, P: np.ndarray, Q: np.ndarray, found: np.ndarray) -> None:
+        """The rule of :meth:`plan_batch` along the paths ``P`` (M, T, 3): fills ``Q`` (M, T, 6) and ``found``.
+
+        Each path is followed on its branch by the fast check
+        (:meth:`_follow`) and, where a check fails, one step of the rule is
+        taken (:meth:`_step`, a wrist singularity re-solved with the previous
+        ``q6``) before the check resumes.
+        """
+        M, T = P.shape[:2]
+        cand, valid, singular = _solve(self.orientation, P, self.dh, self.q_home[5])
+        k, Q[:, 0], found[:, 0] = self._step(cand[:, 0], valid[:, 0], np.broadcast_to(self.q_home, (M, 6)))
+        # exact[m]: Q[m, start[m]] is solution k[m] up to 2 pi multiples (the fast check may go on from it)
+        exact = found[:, 0].copy()
+        start = np.zeros(M, dtype=int)  # each path is settled up to and including point `start`
+        rows = np.arange(M)
+        index = np.arange(T)
+        while rows.size:
+            t = start[rows] + 1  # after a best effort or a re-solved point: one step at a time
+            fast = np.flatnonzero(exact[rows])
+            if fast.size:
+                f = rows[fast]
+                t[fast] = self._follow(cand, valid, singular, Q, f, k[f], start[f], index)
+            # one step of the rule at the first failed check
+            more = t < T
+            rows, t = rows[more], t[more]
+            if not rows.size:
+                break
+            prev = Q[rows, t - 1]
+            cands, oks = cand[rows, t], valid[rows, t]
+            sing = singular[rows, t].any(axis=-1)
+            if sing.any():  # q6 free at a wrist singularity: kept from the previous point
+                cands, oks = cands.copy(), oks.copy()
+                cands[sing], oks[sing], _ = self._resolve(P[rows[sing], t[sing]], prev[sing])
+            k[rows], Q[rows, t], found[rows, t] = self._step(cands, oks, prev)
+            exact[rows] = found[rows, t] & ~sing
+            start[rows] = t
+
     def plan(self, points: np.ndarray) -> IKPlan:
         """IK of one path ``points`` (T, 3) (m); see :meth:`plan_batch`."""
         return self.plan_batch(np.asarray(points, dtype=float)[None])[0]
@@ -564,33 +601,7 @@ class AnalyticIK:
         Q = np.empty((M, T, 6))
         found = np.ones((M, T), dtype=bool)
         if T and M:
-            cand, valid, singular = _solve(self.orientation, P, self.dh, self.q_home[5])
-            k, Q[:, 0], found[:, 0] = self._step(cand[:, 0], valid[:, 0], np.broadcast_to(self.q_home, (M, 6)))
-            # exact[m]: Q[m, start[m]] is solution k[m] up to 2 pi multiples (the fast check may go on from it)
-            exact = found[:, 0].copy()
-            start = np.zeros(M, dtype=int)  # each path is settled up to and including point `start`
-            rows = np.arange(M)
-            index = np.arange(T)
-            while rows.size:
-                t = start[rows] + 1  # after a best effort or a re-solved point: one step at a time
-                fast = np.flatnonzero(exact[rows])
-                if fast.size:
-                    f = rows[fast]
-                    t[fast] = self._follow(cand, valid, singular, Q, f, k[f], start[f], index)
-                # one step of the rule at the first failed check
-                more = t < T
-                rows, t = rows[more], t[more]
-                if not rows.size:
-                    break
-                prev = Q[rows, t - 1]
-                cands, oks = cand[rows, t], valid[rows, t]
-                sing = singular[rows, t].any(axis=-1)
-                if sing.any():  # q6 free at a wrist singularity: kept from the previous point
-                    cands, oks = cands.copy(), oks.copy()
-                    cands[sing], oks[sing], _ = self._resolve(P[rows[sing], t[sing]], prev[sing])
-                k[rows], Q[rows, t], found[rows, t] = self._step(cands, oks, prev)
-                exact[rows] = found[rows, t] & ~sing
-                start[rows] = t
+            self._walk(P, Q, found)
         errors = np.linalg.norm(_positions(Q, self.dh) - P, axis=-1) if T else np.zeros((M, 0))
         plans = []
         for Qi, ei, fi in zip(Q, errors, found):
