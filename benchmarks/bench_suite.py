@@ -24,7 +24,7 @@ For each task the script
    override) for seeds ``0..N-1``, each run in its own process;
 3. reports runs satisfied, runs on the preferred route (the executed path
    satisfies the most preferred route of ``pibb_tl.logic.routes``: "-" when the
-   formula has no route choice) and the median wall time.
+   formula has no route choice), the median and the worst wall time.
 
 ``--part builtins`` trains the built-in tasks with the current code and with
 the code of git revision ``--baseline`` (a temporary worktree, its own task
@@ -112,7 +112,7 @@ def _run(code: Path, task: str, seed: int, timeout: float | None = None) -> dict
                               capture_output=True, text=True, env=env, cwd=str(code), timeout=timeout)
     except subprocess.TimeoutExpired:
         # an unsatisfied run may go through every restart (many minutes on the UR5e): a row, not a hang
-        run = {"error": f"stopped after --run-timeout {timeout:g} s"}
+        run = {"error": f"stopped after --run-timeout {timeout:g} s", "timeout_s": timeout}
     else:
         if proc.returncode != 0:
             run = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
@@ -151,12 +151,19 @@ def _table_rows(name: str, runs: list[dict], extra: str = "") -> str:
     rho = f"{statistics.median(r['robustness'] for r in ok):+.4f}" if ok else "-"
     errors = "; ".join(sorted({r["error"] for r in runs if "error" in r}))
     contacts = max((r["contacts"] for r in ok), default=0)
-    return f"| {name} {extra}| {sat}/{len(runs)} | {pref} | {rho} | {median} | {contacts} | {errors} |"
+    return f"| {name} {extra}| {sat}/{len(runs)} | {pref} | {rho} | {median} | {_worst(runs)} | {contacts} | {errors} |"
+
+
+def _worst(runs: list[dict]) -> str:
+    """The longest wall time of the runs (s); a run stopped by ``--run-timeout`` counts as at least that."""
+    walls = [r["wall_s"] if "error" not in r else r.get("timeout_s", float("nan")) for r in runs]
+    walls = [w for w in walls if w == w]
+    return f"{max(walls):.1f}" if walls else "-"
 
 
 def _header(first: str) -> str:
     return (f"| {first} | satisfied | preferred route | median robustness (m) | median wall (s) | "
-            "max contacts | errors |\n|---|---|---|---|---|---|---|")
+            "worst wall (s) | max contacts | errors |\n|---|---|---|---|---|---|---|---|")
 
 
 def run_suite(part: str, seeds: int, jobs: int, timeout: float | None = None) -> tuple[str, list[dict]]:
@@ -185,7 +192,7 @@ def _totals(runs: list[dict]) -> str:
     prefs = [r for r in ok if r["preferred"] is not None]
     n_pref = sum(1 for r in runs if r.get("preferred") is not None) or len(prefs)
     return (f"| **all** | **{sum(r['satisfied'] for r in ok)}/{len(runs)}** | "
-            f"**{sum(r['preferred'] for r in prefs)}/{n_pref}** | | | | |")
+            f"**{sum(r['preferred'] for r in prefs)}/{n_pref}** | | | **{_worst(runs)}** | | |")
 
 
 def run_builtins(seeds: int, baseline: str, jobs: int, timeout: float | None = None) -> str:

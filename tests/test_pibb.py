@@ -562,3 +562,67 @@ def test_config_is_the_one_way_to_set_hyperparameters() -> None:
         PIBB(4, config=cfg, samples=6)
     with pytest.raises(ValueError, match="lambda_max"):
         PIBBConfig(lambda_min=0.5, lambda_max=0.1)
+
+
+# --- exploration that grows again when the search stalls (stall_updates) --------------
+
+
+def _told(pibb: PIBB, mean_costs: list[float]) -> None:
+    """``len(mean_costs)`` updates of a sphere cost, each mean's cost then set to the given value."""
+    for c in mean_costs:
+        thetas = pibb.ask()
+        pibb.tell(thetas, np.sum(thetas**2, axis=1))
+        pibb.set_mean_cost(c)
+
+
+@pytest.mark.parametrize("stall", [3, 4])
+def test_the_exploration_is_drawn_from_lambda_init_again_each_stall_updates_without_a_better_mean(stall):
+    # the best mean is update 3 (the first of the equal 3s): a stall of `stall` updates is reached at
+    # histories of 3 + stall, 3 + 2 stall, ... updates, and only there is Sigma set back to lambda_init I
+    lam = 0.04
+    costs = [5.0, 4.0, 3.0] + [3.0] * 12
+    for n in range(4, len(costs) + 1):
+        pibb = PIBB(3, lambda_init=lam, lambda_min=1e-6, stall_updates=stall, seed=1)
+        _told(pibb, costs[:n])
+        before = pibb.covariance
+        pibb.ask()
+        reset = (n - 3) % stall == 0
+        assert np.array_equal(pibb.covariance, lam * np.eye(3)) == reset, n
+        assert np.array_equal(pibb.covariance, before) != reset, n  # the covariance update had shrunk it
+
+
+def test_without_stall_updates_the_covariance_is_the_updates_own():
+    pibb = PIBB(3, lambda_init=0.04, lambda_min=1e-6, seed=1)
+    _told(pibb, [5.0, 4.0, 3.0] + [3.0] * 12)
+    before = pibb.covariance
+    pibb.ask()
+    assert np.array_equal(pibb.covariance, before)
+
+
+def test_a_run_with_stall_updates_resumes_exactly(tmp_path: Path) -> None:
+    settings = dict(lambda_init=0.3, lambda_min=1e-4, stall_updates=3, samples=6, seed=7)
+    flat = lambda X: np.maximum(np.sum(X**2, axis=1), 0.5)  # noqa: E731 - stalls at once
+    ref = PIBB(4, **settings).optimize(flat, max_updates=20, progress=False)
+    path = tmp_path / "ck.npz"
+    calls = {"n": 0}
+
+    def killed_at_update_9(X: np.ndarray) -> np.ndarray:
+        calls["n"] += 1
+        if calls["n"] == 17:  # a sample batch and a mean a update: the samples of update 9
+            raise Boom("simulated kill")
+        return flat(X)
+
+    with pytest.raises(Boom):
+        PIBB(4, **settings).optimize(killed_at_update_9, max_updates=20, checkpoint=path, checkpoint_every=1,
+                                     progress=False)
+    assert PIBB.load(path).updates == 8
+    with pytest.raises(ValueError, match="stall_updates"):
+        PIBB(4, **{**settings, "stall_updates": 4}).optimize(flat, max_updates=20, checkpoint=path, progress=False)
+    again = PIBB(4, **settings).optimize(flat, max_updates=20, checkpoint=path, progress=False)
+    np.testing.assert_array_equal(again.theta, ref.theta)
+    np.testing.assert_array_equal(np.asarray(again.history.mean), np.asarray(ref.history.mean))
+
+
+def test_stall_updates_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="stall_updates"):
+        PIBBConfig(stall_updates=0)

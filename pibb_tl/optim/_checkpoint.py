@@ -39,6 +39,8 @@ FORMAT = "pibb-tl/pibb-checkpoint"
 VERSION = 2
 _READABLE = (1, 2)
 _HYPERPARAMETERS = ("n_params", "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness", "seed")
+#: Hyperparameters added since: a checkpoint without one was written under its default.
+_LATER_HYPERPARAMETERS = {"stall_updates": None}
 _ARRAYS = ("theta_init", "mean", "covariance", "best_theta", "best_cost", "history_mean", "history_eigenvalues",
            "history_sample_costs", "history_sample_counts", "history_mean_cost", "history_best_cost",
            "history_rollouts")
@@ -92,7 +94,8 @@ def write(path: str | os.PathLike[str], state: PIBBState) -> Path:
         "format": FORMAT,
         "version": VERSION,
         "identity": state.identity,
-        "hyperparameters": {k: state.hyperparameters[k] for k in _HYPERPARAMETERS},
+        "hyperparameters": {k: state.hyperparameters.get(k, d)
+                            for k, d in {**dict.fromkeys(_HYPERPARAMETERS), **_LATER_HYPERPARAMETERS}.items()},
         "updates": state.updates,
         "rollouts": state.rollouts,
         "wall_time_s": state.wall_time_s,
@@ -198,7 +201,8 @@ def _state(meta: dict[str, Any], a: dict[str, np.ndarray], p: Path) -> PIBBState
         rollouts=[int(v) for v in a["history_rollouts"]],
     )
     return PIBBState(
-        hyperparameters={k: hp[k] for k in _HYPERPARAMETERS},
+        hyperparameters={**{k: hp[k] for k in _HYPERPARAMETERS},
+                         **{k: hp.get(k, default) for k, default in _LATER_HYPERPARAMETERS.items()}},
         theta_init=a["theta_init"].astype(float), mean=a["mean"].astype(float),
         covariance=a["covariance"].astype(float), rng_state=rng, updates=updates, rollouts=rollouts,
         wall_time_s=float(meta.get("wall_time_s", 0.0)), best_theta=a["best_theta"].astype(float),
@@ -223,10 +227,13 @@ def check_resumable(
         what = "no run identity" if state.identity is None else f"identity {_short(state.identity)}"
         raise CheckpointError(ERR_IDENTITY.format(path=path, found=what, expected=_short(identity)), path,
                               DELETE_HINT)
-    for name in ("n_params", "samples", "eliteness", "lambda_init", "lambda_min", "lambda_max", "seed", "theta_init"):
-        if hyperparameters[name] != found[name]:
+    for name in ("n_params", "samples", "eliteness", "lambda_init", "lambda_min", "lambda_max", "stall_updates",
+                 "seed", "theta_init"):
+        # a checkpoint written before a hyperparameter existed holds its default (stall_updates: None)
+        if hyperparameters.get(name) != found.get(name):
             raise CheckpointError(
-                ERR_MISMATCH.format(path=path, name=name, found=found[name], expected=hyperparameters[name]), path,
+                ERR_MISMATCH.format(path=path, name=name, found=found.get(name), expected=hyperparameters.get(name)),
+                path,
                 DELETE_HINT)
     if state.stop_reason and state.stop_rules != rules:
         raise CheckpointError(

@@ -66,8 +66,8 @@ class PIBB:
     config : PIBBConfig, optional
         The hyperparameters. Instead of it, the keywords below may be given
         one by one (not both).
-    lambda_init, lambda_min, lambda_max, samples, eliteness
-        As in :class:`PIBBConfig` (defaults 0.05, 0.05, None, 20, 10).
+    lambda_init, lambda_min, lambda_max, samples, eliteness, stall_updates
+        As in :class:`PIBBConfig` (defaults 0.05, 0.05, None, 20, 10, None).
     seed : int, optional
         Seed of ``numpy.random.Generator(PCG64(seed))``; ``None`` draws fresh
         entropy and records it in :attr:`seed` so the run can be repeated.
@@ -93,12 +93,13 @@ class PIBB:
         lambda_max: float | None = _UNSET,
         samples: int = _UNSET,
         eliteness: float = _UNSET,
+        stall_updates: int | None = _UNSET,
         seed: int | None = 0,
     ) -> None:
         _validate.integer(n_params, "n_params", minimum=1)
         given = {k: v for k, v in (("lambda_init", lambda_init), ("lambda_min", lambda_min),
                                    ("lambda_max", lambda_max), ("samples", samples),
-                                   ("eliteness", eliteness)) if v is not _UNSET}
+                                   ("eliteness", eliteness), ("stall_updates", stall_updates)) if v is not _UNSET}
         if config is not None and given:
             raise ValueError(ERR_CONFIG_AND_KWARGS.format(names=", ".join(given)))
         self._config = config if config is not None else PIBBConfig(**given)
@@ -161,14 +162,33 @@ class PIBB:
     def ask(self) -> np.ndarray:
         """Draw ``M`` samples ``theta_m ~ N(theta, Sigma)``.
 
+        Where the search has stalled (:attr:`PIBBConfig.stall_updates`),
+        ``Sigma`` is first set back to ``lambda_init * I``.
+
         Returns
         -------
         numpy.ndarray, shape (M, P)
         """
+        if self._stalled():
+            self._cov, self._chol = self._config.lambda_init * np.eye(self._n), None
         if self._chol is None:
             self._chol = np.linalg.cholesky(self._cov)
         eps = self._rng.standard_normal((self._config.samples, self._n))
         return self._mean + eps @ self._chol.T
+
+    def _stalled(self) -> bool:
+        """Whether the exploration grows back now (:attr:`PIBBConfig.stall_updates`).
+
+        True when the best mean cost of the history was reached a positive
+        multiple of ``stall_updates`` updates ago. It reads only the history,
+        so a resumed run draws from the covariance an uninterrupted one does.
+        """
+        stall = self._config.stall_updates
+        costs = np.asarray(self._history.mean_cost, dtype=float)
+        if stall is None or costs.size <= stall or np.isnan(costs).all():
+            return False
+        since = costs.size - 1 - int(np.nanargmin(costs))  # updates since the best mean (the first of equals)
+        return since > 0 and since % stall == 0
 
     def _check_thetas(self, thetas: ArrayLike, update: int) -> np.ndarray:
         arr = np.asarray(thetas, dtype=float)

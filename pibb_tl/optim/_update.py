@@ -182,6 +182,15 @@ class PIBBConfig:
         Samples per update ``M`` (>= 1).
     eliteness : float
         ``h >= 0``, see :func:`pibb_weights`.
+    stall_updates : int or None
+        Exploration that grows again when the search stalls: once the mean's
+        cost has not improved on its best for ``stall_updates`` updates (and
+        again every ``stall_updates`` updates while that lasts), the next
+        samples are drawn from ``lambda_init * I`` again
+        (:meth:`pibb_tl.optim.PIBB.ask`). With ``lambda_min < lambda_init``
+        the covariance update shrinks the exploration where the elite samples
+        agree; this lets it grow back where they no longer find anything
+        better. ``None`` (the paper's PI^BB): never.
     """
 
     lambda_init: float = 0.05
@@ -189,14 +198,17 @@ class PIBBConfig:
     lambda_max: float | None = None
     samples: int = 20
     eliteness: float = 10.0
+    stall_updates: int | None = None
 
     def __post_init__(self) -> None:
         li = _validate.number(self.lambda_init, "lambda_init", positive=True)
         lmin, lmax = _check_lambdas(self.lambda_min, self.lambda_max)
         _validate.integer(self.samples, "samples", minimum=1)
         h = _validate.number(self.eliteness, "eliteness", minimum=0.0)
+        stall = None if self.stall_updates is None else int(
+            _validate.integer(self.stall_updates, "stall_updates", minimum=1))
         for name, value in (("lambda_init", li), ("lambda_min", lmin), ("lambda_max", lmax),
-                            ("samples", int(self.samples)), ("eliteness", h)):
+                            ("samples", int(self.samples)), ("eliteness", h), ("stall_updates", stall)):
             object.__setattr__(self, name, value)
 
     @classmethod

@@ -20,7 +20,13 @@ The rules, with the DMP in its length parameterization (a unit of ``theta``
 is one metre of displacement, :mod:`pibb_tl.dmp`):
 
 =================================  =============================================
-exploration std                    ``0.05 L`` per weight (``lambda = (0.05 L)^2``)
+exploration std                    ``0.05 L`` per weight at the start
+                                   (``lambda_init = (0.05 L)^2``)
+exploration floor                  ``min(0.05 L, 0.5 r)``: the covariance
+                                   update may shrink the std to half the
+                                   feature size (``lambda_min``), and it grows
+                                   back to ``0.05 L`` when the search stalls
+                                   (``stall_updates``, :mod:`pibb_tl.training`)
 smoothing ``k1 = k2``              ``1.6 ln(T) / r``: the log-sum-exp soft-min
                                    of ``T`` values lies at most ``ln(T) / k =
                                    r / 1.6`` below the exact min
@@ -48,12 +54,18 @@ __all__ = [
     "TaskScales",
     "task_scales",
     "EXPLORATION_FRACTION",
+    "EXPLORATION_FLOOR_FRACTION",
     "SMOOTHING_GAIN",
     "PLATEAU_FRACTION",
 ]
 
 #: Exploration standard deviation per DMP weight, as a fraction of the extent.
 EXPLORATION_FRACTION = 0.05
+#: The smallest exploration standard deviation, as a fraction of the feature size.
+#: A hold inside a feature (``G[a,b] W``) needs the samples to stay inside it:
+#: with the std at ``0.05 L`` the PI^BB mean jitters by about a centimetre
+#: from update to update (docs/training.md, "How the defaults were judged").
+EXPLORATION_FLOOR_FRACTION = 0.5
 #: ``k = SMOOTHING_GAIN * ln(T) / r``.
 SMOOTHING_GAIN = 1.6
 #: Plateau tolerance as a fraction of the margin.
@@ -84,8 +96,13 @@ class TaskScales(NamedTuple):
 
     @property
     def exploration_variance(self) -> float:
-        """Default ``lambda_init = lambda_min`` (m^2): the std squared."""
+        """Default ``lambda_init`` (m^2): the std squared."""
         return self.exploration_std**2
+
+    @property
+    def exploration_floor(self) -> float:
+        """Default ``lambda_min`` (m^2): ``min(0.05 L, 0.5 r)^2``."""
+        return min(self.exploration_std, EXPLORATION_FLOOR_FRACTION * self.feature) ** 2
 
     @property
     def smoothing(self) -> float:

@@ -179,9 +179,10 @@ _M = "m, world frame"
 #: ``[pibb]`` keys: the optimizer's own settings, its budget, and training's.
 PIBB_KEYS = {
     "lambda_init", "lambda_min", "lambda_max", "samples", "eliteness",
-    "max_updates", "max_rollouts", "converge_updates", "seed", "restarts", "patience",
+    "max_updates", "max_rollouts", "converge_updates", "seed", "restarts", "patience", "stall_updates",
 }
-PIBB_INTEGERS = {"samples", "max_updates", "max_rollouts", "converge_updates", "seed", "restarts", "patience"}
+PIBB_INTEGERS = {"samples", "max_updates", "max_rollouts", "converge_updates", "seed", "restarts", "patience",
+                 "stall_updates"}
 
 #: Every key of a task file, in the order the docs table lists them.
 KEYS: tuple[Key, ...] = (

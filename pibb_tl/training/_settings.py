@@ -29,6 +29,7 @@ from pibb_tl.task import CostSettings, Task, load_task
 
 __all__ = [
     "METHODS", "DEFAULT_RESTARTS", "DEFAULT_EXTRA_RESTARTS", "DEFAULT_MAX_UPDATES", "DEFAULT_PATIENCE",
+    "DEFAULT_STALL_UPDATES",
     "PAPER_LAMBDA", "PAPER_COST", "COST_SETTINGS", "TrainSettings", "settings_for", "method_task", "paper_task",
 ]
 
@@ -40,6 +41,9 @@ DEFAULT_MAX_UPDATES = 300
 #: improved by more than ``min_improvement`` (the task's plateau tolerance,
 #: :mod:`pibb_tl.task`) in ``patience`` updates.
 DEFAULT_PATIENCE = 25
+#: Exploration that grows again: the updates without a better mean after which
+#: PI^BB draws from ``lambda_init`` again (:class:`pibb_tl.optim.PIBBConfig`).
+DEFAULT_STALL_UPDATES = 10
 #: The paper's exploration (SPEC section 6), in its own parameterization.
 PAPER_LAMBDA = 0.05
 
@@ -127,10 +131,12 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
     if method == "reliable":
         # Exploration in metres of displacement only makes sense for the
         # length parameterization; another one chosen in the file gets the paper's.
-        lam = task.scales.exploration_variance if task.scaling == "length" else PAPER_LAMBDA
+        length = task.scaling == "length"
+        lam = task.scales.exploration_variance if length else PAPER_LAMBDA
         values.update(cost_mode=task.cost_mode, margin=task.margin, path_length=task.path_weight,
-                      goal=task.goal_weight,
-                      restarts=DEFAULT_RESTARTS, lambda_init=lam, lambda_min=lam,
+                      goal=task.goal_weight, restarts=DEFAULT_RESTARTS, lambda_init=lam,
+                      lambda_min=task.scales.exploration_floor if length else lam,
+                      stall_updates=DEFAULT_STALL_UPDATES,
                       min_improvement=task.scales.plateau_tolerance)
         if task.init is not None:
             # A demonstration fixes its route: one restart refines it on the whole
