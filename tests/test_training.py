@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -142,3 +144,25 @@ def test_cli_all_restarts(tmp_path):
                  "--all-restarts"]) == 0
     summary = json.loads((tmp_path / "a" / "result.json").read_text())
     assert summary["settings"]["all_restarts"] is True and len(summary["restarts"]) == 2
+
+
+#: A point task no path satisfies (in A and in B, 0.6 m apart, at the same time).
+IMPOSSIBLE = Path(__file__).resolve().parents[1] / "benchmarks" / "fail_fast" / "impossible-point.toml"
+
+
+def test_a_run_that_cannot_succeed_ends_within_its_budget_and_names_the_binding_parts(tmp_path):
+    # in A and in B, 0.6 m apart, at the same time: no path satisfies it
+    from pibb_tl.training import DEFAULT_EXTRA_RESTARTS, DEFAULT_MAX_UPDATES, DEFAULT_RESTARTS, save_result
+
+    result = train(str(IMPOSSIBLE), seed=0, progress=False)
+    assert not result.satisfied
+    assert result.updates <= (DEFAULT_RESTARTS + DEFAULT_EXTRA_RESTARTS) * DEFAULT_MAX_UPDATES
+    messages = [f.message for f in result.findings]
+    # both holds bind, each short of its region by its distance from the other (0.6 m apart, 0.1 m radii)
+    assert any(m.startswith("G[0.4,0.6] A: closest approach to A") for m in messages), messages
+    assert any(m.startswith("G[0.4,0.6] B: closest approach to B") for m in messages), messages
+    assert result.robustness < -0.1
+    import json
+
+    saved = json.loads(save_result(result, tmp_path / "run")["result"].read_text())
+    assert saved["diagnosis"] == messages

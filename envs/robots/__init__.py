@@ -16,51 +16,18 @@ from __future__ import annotations
 from ._point import POINT
 from ._registry import DEFAULT_ROBOT, ROBOTS, UnknownRobot, robot_for, robot_names
 from ._robot import Problem, Robot, TaskGeometry
-from ._ur5e import (
-    ANCHOR_RADIUS,
-    ASSETS_DIR,
-    CONTINUATION_STEPS,
-    MIN_FLANGE_HEIGHT,
-    MIN_PLANE_WITH_OBJECTS,
-    PLANE_PROBES,
-    PLANE_PROBES_TEXT,
-    UR5E,
-    UR5e,
-    base_spec,
-    model_path,
-    physics_timestep,
-    plane_reachable,
-    reach_error,
-    reach_problems,
-    scene_path,
-    table_problems,
-)
+from . import _ur5e
+from ._ur5e import *  # noqa: F403 - its __all__, listed there once
 
 __all__ = [
-    "ANCHOR_RADIUS",
-    "ASSETS_DIR",
-    "CONTINUATION_STEPS",
+    *_ur5e.__all__,
     "DEFAULT_ROBOT",
-    "MIN_FLANGE_HEIGHT",
-    "MIN_PLANE_WITH_OBJECTS",
-    "PLANE_PROBES",
-    "PLANE_PROBES_TEXT",
     "POINT",
     "Problem",
     "ROBOTS",
     "Robot",
     "TaskGeometry",
-    "UR5E",
-    "UR5e",
     "UnknownRobot",
-    "base_spec",
-    "model_path",
-    "physics_timestep",
-    "plane_reachable",
-    "reach_error",
-    "reach_problems",
     "robot_for",
     "robot_names",
-    "scene_path",
-    "table_problems",
 ]

@@ -194,7 +194,7 @@ def export(task: Any, theta: np.ndarray, out_dir: str | Path, *, force: bool = F
         Any problem, unless ``force``; nothing is written then, and a
         previous export in ``out_dir`` stays as it was (:func:`write_export`).
     """
-    if getattr(task, "robot", None) != "ur5e":
+    if not task.robot_spec.simulated:  # the registry's word: a MuJoCo arm with joints to export
         raise PibbTlError(f"task {task.name}: export is for UR5e tasks (robot = \"ur5e\"), this one is "
                           f"robot = {task.robot!r}")
     if settle is not None and not (isinstance(settle, (int, float)) and math.isfinite(settle)

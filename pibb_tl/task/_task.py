@@ -243,25 +243,13 @@ class Task:
         return robot_for(self.robot)
 
     # -- the cost settings, read one by one -------------------------------
-    @property
-    def cost_mode(self) -> str:
-        """``cost_settings.mode``: ``"margin"`` or ``"satisfy"``."""
-        return self.cost_settings.mode
-
-    @property
-    def margin(self) -> float:
-        """``cost_settings.margin`` (m)."""
-        return self.cost_settings.margin
-
-    @property
-    def path_weight(self) -> float:
-        """``cost_settings.path_length``: cost per metre of path."""
-        return self.cost_settings.path_length
-
-    @property
-    def goal_weight(self) -> float:
-        """``cost_settings.goal``: cost per metre between the last point and the goal."""
-        return self.cost_settings.goal
+    cost_mode = property(lambda self: self.cost_settings.mode,
+                         doc='``cost_settings.mode``: ``"margin"`` or ``"satisfy"``.')
+    margin = property(lambda self: self.cost_settings.margin, doc="``cost_settings.margin`` (m).")
+    path_weight = property(lambda self: self.cost_settings.path_length,
+                           doc="``cost_settings.path_length``: cost per metre of path.")
+    goal_weight = property(lambda self: self.cost_settings.goal,
+                           doc="``cost_settings.goal``: cost per metre between the last point and the goal.")
 
     def load_problems(self) -> list[tuple[str, str]]:
         """The ``(key, message)`` problems the loader finds beyond single keys, for a task built without it.
