@@ -31,6 +31,7 @@ from pibb_tl.training._figures import RunFigures
 from pibb_tl.optim import CheckpointError
 from pibb_tl.logic.routes import Route, routes
 from pibb_tl.optim import PIBB
+from pibb_tl.training._detour import detour_theta
 from pibb_tl.training._results import (
     FRESH_HINT, OBJECT_KEYS, RestartSummary, RunMismatchError, TrainResult, claim_checkpoints, run_identity,
     start_afresh,
@@ -193,6 +194,7 @@ def _run_restarts(
     restarts = max(settings.restarts, len(steered))
     total = restarts + settings.extra_restarts
     summaries: list[RestartSummary] = []
+    detour: list[np.ndarray | None] = []  # planned once, for the first extra restart
     for k, restart_seed in enumerate(_restart_seeds(settings.seed, total)):
         if k >= restarts and any(s.satisfied for s in summaries):
             break  # the extra restarts are only for a run that has nothing satisfied yet
@@ -200,10 +202,14 @@ def _run_restarts(
         if any(s.satisfied and _outranks(s.preference, branches[b].preference, settings.all_restarts)
                for s in summaries):
             continue  # a route as preferred (or more) is satisfied: this restart cannot change the route
+        if k >= restarts and not detour:
+            # nothing satisfied yet: the extra restarts begin round the obstacles (a demonstration stays the start)
+            detour.append(detour_theta(task) if task.init is None else None)
         try:
             summary = _run_restart(task, steered[b], settings, costs_of(b, steered[b]), judges, restart_seed, k,
                                    restarts if k < restarts else total, checkpoint_dir, progress, backend,
-                                   identity=None if identity is None else f"{identity}/restart-{k}")
+                                   identity=None if identity is None else f"{identity}/restart-{k}",
+                                   theta_init=detour[0] if k >= restarts else None)
         except CheckpointError as exc:
             raise RunMismatchError(f"{exc.detail}; {FRESH_HINT}") from None
         summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
@@ -318,6 +324,7 @@ def _run_restart(
     progress: bool,
     backend: str,
     identity: str | None = None,
+    theta_init: np.ndarray | None = None,
 ) -> RestartSummary:
     """One PI^BB run on ``trained``'s cost (``task`` steered to one route), judged by ``task`` in physics.
 
@@ -330,9 +337,11 @@ def _run_restart(
     left (at least ``patience`` updates), and the physics judges again
     (docs/training.md, "Two fidelities"). ``identity`` names the restart of
     the run in its checkpoints, which a resume compares (:mod:`pibb_tl.optim`).
+    ``theta_init`` is where the restart begins (default ``task.theta_init``).
     """
     multi = _multi_fidelity(task, settings, backend)
-    phases = [("kinematic" if multi else "physics", task.theta_init, seed, "", settings.max_updates)]
+    start = task.theta_init if theta_init is None else theta_init
+    phases = [("kinematic" if multi else "physics", start, seed, "", settings.max_updates)]
     done: list = []
     while phases:
         fidelity, theta_init, phase_seed, suffix, budget = phases.pop(0)

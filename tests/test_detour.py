@@ -1,0 +1,93 @@
+"""The start round the obstacles of the extra restarts (pibb_tl/training/_detour.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pibb_tl.task import load_task
+from pibb_tl.training import train
+from pibb_tl.training._detour import _shortest, detour_path, detour_theta
+
+#: Two racks across a 2 m bay, the way through at alternate ends (above W1, below W2).
+MAZE = """
+name = "two-rack-maze"
+dimension = 2
+start = [0.2, 0.4]
+goal = [3.8, 1.6]
+duration = 4.0
+dt = 0.02
+formula = "F G & G (!W1 & !W2) & G (y > 0.05 & y < 1.95)"
+
+[regions.G]
+shape = "sphere"
+center = [3.8, 1.6]
+radius = 0.2
+
+[obstacles.W1]
+shape = "box"
+center = [1.3, 0.8]
+half_size = [0.1, 0.8]
+
+[obstacles.W2]
+shape = "box"
+center = [2.6, 1.2]
+half_size = [0.1, 0.8]
+"""
+
+
+@pytest.fixture
+def maze(tmp_path):
+    path = tmp_path / "maze.toml"
+    path.write_text(MAZE)
+    return load_task(str(path))
+
+
+def test_the_shortest_way_on_a_free_grid_is_the_diagonal_and_a_wall_is_gone_round():
+    shape = (5, 5)
+    free = np.ones(25, dtype=bool)
+    path = _shortest(free, shape, 1.0, 0, 24)
+    assert path == [0, 6, 12, 18, 24]  # the diagonal, 4 sqrt(2) long
+    free.reshape(shape)[2, :4] = False  # a wall with the way through at its end
+    path = _shortest(free, shape, 1.0, 0, 20)
+    cells = [divmod(c, 5) for c in path]
+    assert all(free[c] for c in path) and (2, 4) in cells
+    free.reshape(shape)[2, 4] = False
+    assert _shortest(free, shape, 1.0, 0, 20) is None
+
+
+def test_every_cell_of_the_plan_is_a_feature_size_clear_of_every_obstacle(maze):
+    points = detour_path(maze)
+    r = maze.scales.feature
+    inner = points[1:-1]
+    for name in maze.obstacles:
+        assert maze.regions[name].signed_distance(inner).min() >= r
+    # the plan goes through both gaps: above W1 (y > 1.6) and below W2 (y < 0.4)
+    assert inner[np.abs(inner[:, 0] - 1.3) < 0.1, 1].min() > 1.6
+    assert inner[np.abs(inner[:, 0] - 2.6) < 0.1, 1].max() < 0.4
+    np.testing.assert_array_equal(points[0], maze.start)
+    np.testing.assert_array_equal(points[-1], maze.goal)
+
+
+def test_a_task_without_obstacles_has_no_detour(tmp_path):
+    path = tmp_path / "open.toml"
+    path.write_text(MAZE.split("[obstacles.W1]")[0].replace("G (!W1 & !W2) & ", ""))
+    task = load_task(str(path))
+    assert not task.obstacles and detour_path(task) is None and detour_theta(task) is None
+
+
+def test_the_detour_start_is_the_fit_of_the_plan(maze):
+    theta = detour_theta(maze)
+    Y = maze.dmp.positions(theta)
+    # the fit cuts the plan's corners a little, but it goes round both racks
+    assert maze.robustness(Y) > -maze.scales.feature
+    assert Y[np.abs(Y[:, 0] - 1.3) < 0.05, 1].min() > 1.4
+
+
+def test_the_extra_restarts_begin_round_the_obstacles_where_the_straight_starts_fail(maze):
+    result = train(maze, seed=0, progress=False)
+    first_four = result.restarts[:4]
+    assert not any(s.satisfied for s in first_four)  # from the straight line: stuck in a rack
+    assert result.satisfied and result.best_restart >= 4
+    again = train(maze, seed=0, progress=False)
+    np.testing.assert_array_equal(again.theta, result.theta)
