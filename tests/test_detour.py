@@ -7,7 +7,8 @@ import pytest
 
 from pibb_tl.task import load_task
 from pibb_tl.training import train
-from pibb_tl.training._detour import _shortest, detour_path, detour_theta
+from pibb_tl.task import detour_path, detour_theta
+from pibb_tl.task._detour import _shortest
 
 #: Two racks across a 2 m bay, the way through at alternate ends (above W1, below W2).
 MAZE = """

@@ -22,7 +22,9 @@ from ._demo import (
     write_demo,
 )
 from ._reader import RULES, Rule, TaskReader, builtin_tasks, read_task_file
-from ._scales import EXPLORATION_FRACTION, PLATEAU_FRACTION, SMOOTHING_GAIN, TaskScales, task_scales
+from ._scales import (
+    EXPLORATION_FLOOR_FRACTION, EXPLORATION_FRACTION, PLATEAU_FRACTION, SMOOTHING_GAIN, TaskScales, task_scales,
+)
 from ._schema import (
     COST_MODES,
     CostSettings,
@@ -44,10 +46,14 @@ from ._schema import (
     section_keys,
 )
 from ._task import DIRECT_COST, CostTerms, Task, load_task
+from ._detour import detour_path, detour_theta
 
 __all__ = [
     *_checks.__all__,
     "COST_MODES",
+    "EXPLORATION_FLOOR_FRACTION",
+    "detour_path",
+    "detour_theta",
     "CostSettings",
     "CostTerms",
     "DEFAULT_COST_MODE",

@@ -31,7 +31,6 @@ from pibb_tl.training._figures import RunFigures
 from pibb_tl.optim import CheckpointError
 from pibb_tl.logic.routes import Route, routes
 from pibb_tl.optim import PIBB
-from pibb_tl.training._detour import detour_theta
 from pibb_tl.training._results import (
     FRESH_HINT, OBJECT_KEYS, RestartSummary, RunMismatchError, TrainResult, claim_checkpoints, run_identity,
     start_afresh,
@@ -39,7 +38,7 @@ from pibb_tl.training._results import (
 from pibb_tl.training._rollouts import (
     CostFunction, Episodes, Evaluator, first_satisfied_update, make_cost_function, regions_visited,
 )
-from pibb_tl.task import Task, load_task
+from pibb_tl.task import Task, detour_theta, load_task
 from pibb_tl.training._settings import TrainSettings, method_task, settings_for
 
 __all__ = [

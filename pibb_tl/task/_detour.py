@@ -9,14 +9,16 @@ path crosses an obstacle, so no sample near the line is better than another
 and every restart ends inside one.
 
 So when none of a run's restarts has satisfied the formula, the extra
-restarts (:mod:`pibb_tl.training`) begin from a path planned round the
+restarts (:func:`pibb_tl.training.train`) begin from a path planned round the
 task's obstacles instead: the shortest path on a grid of cells half the
 task's feature size ``r`` wide, through the cells at least ``r`` from every
 obstacle (signed distance, :mod:`pibb_tl.regions`), from the start to the
 goal (Dijkstra, ``scipy.sparse.csgraph``), walked at constant speed and
 fitted by the task's DMP (least squares, :meth:`pibb_tl.dmp.DMP.fit`). The
 formula's other parts (regions to visit, windows) are left to PI^BB, as from
-any start.
+any start. ``pibb-tl explain`` uses the same plan to say when the DMP family
+is the limit (:func:`pibb_tl.diagnosis.diagnose`: the fit misses the plan
+by more than ``r``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import itertools
 
 import numpy as np
 
-from pibb_tl.task import Task
+from pibb_tl.task._task import Task
 
 __all__ = ["MAX_CELLS", "detour_path", "detour_theta"]
 
