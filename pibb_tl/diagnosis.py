@@ -28,7 +28,7 @@ from pibb_tl.logic.syntax import (
     And, Atom, Always, Bottom, Compare, Coord, Eventually, Not, Or, Then, Top, Until,
 )
 from pibb_tl.logic import Formula
-from pibb_tl.task import Task
+from pibb_tl.task import Task, detour_theta
 
 __all__ = ["Finding", "diagnose", "binding_point"]
 
@@ -181,6 +181,31 @@ def _implicit_findings(task: Task, points: np.ndarray, times: np.ndarray,
     return out
 
 
+def _resolution_findings(task: Task) -> list[Finding]:
+    """``resolution``, where the DMP family cannot follow a path round the task's obstacles.
+
+    The path is :func:`pibb_tl.task.detour_path` (the shortest way a feature
+    size ``r`` clear of every obstacle); the family is the limit when even its
+    least-squares fit of that path (:func:`pibb_tl.task.detour_theta`) goes
+    more than ``r / 2`` into an obstacle (docs/training.md, "The DMP's
+    resolution"). It is reported for a failing trajectory only: a fit is a
+    proxy (PI^BB may still find a way the fit of this one path misses).
+    """
+    theta = detour_theta(task)
+    if theta is None:
+        return []
+    fitted = task.dmp.positions(theta)
+    depth, name = min((float(task.regions[n].signed_distance(fitted).min()), n) for n in task.obstacles)
+    r = task.scales.feature
+    if depth >= -r / 2:
+        return []
+    return [Finding("resolution", float("nan"),
+                    f"resolution: with {task.n_basis} basis functions per dimension the DMP family is likely "
+                    f"the limit: even its closest fit of a path round the obstacles goes {-depth:.3f} m into "
+                    f"{name}, more than half the feature size {r:.3f} m; a task file may set [dmp] basis "
+                    f"(e.g. {2 * task.n_basis})", None, None)]
+
+
 def diagnose(
     task: Task,
     trajectory: np.ndarray,
@@ -237,6 +262,8 @@ def diagnose(
                 "tracking", float("nan"),
                 f"tracking: error up to {float(info['tracking_error_max']):.3f} m{where}, "
                 f"{contacts} arm-obstacle contacts", None, None))
+    if failing:
+        out.extend(_resolution_findings(task))
     if sample_costs is not None and len(sample_costs) > 1 and np.ptp(sample_costs) == 0.0:
         out.append(Finding(
             "exploration", float("nan"),

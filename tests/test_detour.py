@@ -92,3 +92,24 @@ def test_the_extra_restarts_begin_round_the_obstacles_where_the_straight_starts_
     assert result.satisfied and result.best_restart >= 4
     again = train(maze, seed=0, progress=False)
     np.testing.assert_array_equal(again.theta, result.theta)
+
+
+def _with_basis(tmp_path, n: int):
+    path = tmp_path / f"maze-{n}.toml"
+    path.write_text(MAZE + f"\n[dmp]\nbasis = {n}\n")
+    return load_task(str(path))
+
+
+def test_explain_says_the_family_is_the_limit_where_two_basis_functions_cannot_go_round(tmp_path):
+    from pibb_tl.diagnosis import diagnose
+
+    coarse = _with_basis(tmp_path, 2)
+    result = train(coarse, seed=0, progress=False)
+    assert not result.satisfied  # two weights per dimension: no way round both racks
+    found = [f.message for f in result.findings if f.part == "resolution"]
+    assert found and found[0].startswith("resolution: with 2 basis functions per dimension the DMP family is likely")
+    # the default family follows the plan: a failing path gets no resolution finding
+    fine = _with_basis(tmp_path, 10)
+    straight = fine.dmp.positions(np.zeros(fine.n_params))
+    findings = diagnose(fine, straight)
+    assert findings[0].robustness < 0 and not [f for f in findings if f.part == "resolution"]
