@@ -60,7 +60,9 @@ def test_paper_method_solves_case1_and_is_deterministic():
 
 def test_resuming_from_checkpoints_ends_where_the_run_ended(tmp_path):
     first = train("case1", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40, all_restarts=True)
-    assert len(list((tmp_path / "checkpoints").glob("restart-*.npz"))) == 2
+    # each restart and its refinement on tight smoothing (both solved)
+    names = sorted(p.name for p in (tmp_path / "checkpoints").glob("restart-*.npz"))
+    assert names == ["restart-0-tight.npz", "restart-0.npz", "restart-1-tight.npz", "restart-1.npz"]
     resumed = train("case1", seed=1, out_dir=tmp_path, progress=False, restarts=2, max_updates=40, all_restarts=True)
     assert np.array_equal(first.theta, resumed.theta)
     assert first.updates == resumed.updates

@@ -29,7 +29,7 @@ from pibb_tl.task import CostSettings, Task, load_task
 
 __all__ = [
     "METHODS", "DEFAULT_RESTARTS", "DEFAULT_EXTRA_RESTARTS", "DEFAULT_MAX_UPDATES", "DEFAULT_PATIENCE",
-    "DEFAULT_STALL_UPDATES",
+    "DEFAULT_STALL_UPDATES", "DEFAULT_TIGHTENING",
     "PAPER_LAMBDA", "PAPER_COST", "COST_SETTINGS", "TrainSettings", "settings_for", "method_task", "paper_task",
 ]
 
@@ -44,6 +44,12 @@ DEFAULT_PATIENCE = 25
 #: Exploration that grows again: the updates without a better mean after which
 #: PI^BB draws from ``lambda_init`` again (:class:`pibb_tl.optim.PIBBConfig`).
 DEFAULT_STALL_UPDATES = 10
+#: Smoothing that is tight where it matters: a restart whose result is solved
+#: goes on for ``patience`` updates with ``k1`` and ``k2`` this many times the
+#: task's (the soft-min gap bound ``ln(T) / k`` this many times smaller), at
+#: the exploration floor; the result of that refinement is kept only where the
+#: physics judges it solved and more robust (:func:`pibb_tl.training.train`).
+DEFAULT_TIGHTENING = 4.0
 #: The paper's exploration (SPEC section 6), in its own parameterization.
 PAPER_LAMBDA = 0.05
 
@@ -87,6 +93,10 @@ class TrainSettings:
     #: (:func:`pibb_tl.training.train`); "physics": every episode in physics
     #: (the paper's method). Other robots have one fidelity.
     fidelity: str = "multi"
+    #: The smoothing of a restart's last updates, as a factor on ``k1`` and
+    #: ``k2`` (:data:`DEFAULT_TIGHTENING` for the reliable method); ``None``:
+    #: no such refinement (the paper's method).
+    tightening: float | None = None
     #: PI^BB's hyperparameters (samples, eliteness, lambda_init, lambda_min,
     #: lambda_max): their defaults have one home, :class:`pibb_tl.optim.PIBBConfig`.
     pibb: PIBBConfig = PIBBConfig()
@@ -136,7 +146,7 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
         values.update(cost_mode=task.cost_mode, margin=task.margin, path_length=task.path_weight,
                       goal=task.goal_weight, restarts=DEFAULT_RESTARTS, lambda_init=lam,
                       lambda_min=task.scales.exploration_floor if length else lam,
-                      stall_updates=DEFAULT_STALL_UPDATES,
+                      stall_updates=DEFAULT_STALL_UPDATES, tightening=DEFAULT_TIGHTENING,
                       min_improvement=task.scales.plateau_tolerance)
         if task.init is not None:
             # A demonstration fixes its route: one restart refines it on the whole

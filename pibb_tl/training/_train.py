@@ -21,7 +21,7 @@ result, the output folder, the run's identity and the files in ``_results``.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from pathlib import Path
 from typing import Any
 
@@ -127,9 +127,9 @@ def train(
     # one environment per fidelity for the whole run: every route's cost and every restart's judge step it
     episodes = Episodes(task)
     judges = {f: Evaluator(task, backend=backend, fidelity=f, episodes=episodes) for f in ("physics", "kinematic")}
-    cost_fns: dict[int, dict[str, _LazyCost]] = {}
+    cost_fns: dict[Hashable, dict[str, _LazyCost]] = {}
 
-    def costs_of(b: int, trained: Task) -> dict[str, _LazyCost]:
+    def costs_of(b: Hashable, trained: Task) -> dict[str, _LazyCost]:
         # a route's cost functions, built on its first restart
         if b not in cost_fns:
             cost_fns[b] = {f: _LazyCost(trained, backend=backend, workers=workers, seed=seed, fidelity=f,
@@ -177,7 +177,7 @@ def _run_restarts(
     task: Task,
     settings: TrainSettings,
     branches: list[Route],
-    costs_of: Callable[[int, Task], dict[str, _LazyCost]],
+    costs_of: Callable[[Hashable, Task], dict[str, _LazyCost]],
     judges: dict[str, Evaluator],
     checkpoint_dir: Path | None,
     identity: str | None,
@@ -187,7 +187,8 @@ def _run_restarts(
     """The restarts of a run, over the routes ``branches``, skipping those that cannot change its route.
 
     ``costs_of(b, trained)`` gives route ``b``'s cost functions (``trained``
-    the task steered to it); see :func:`train` for the rules.
+    the task steered to it; ``(b, "tight")`` those of its tight smoothing); see
+    :func:`train` for the rules.
     """
     steered = [task if b.formula == task.formula else task.replace(formula=str(b.formula)) for b in branches]
     restarts = max(settings.restarts, len(steered))
@@ -208,7 +209,8 @@ def _run_restarts(
             summary = _run_restart(task, steered[b], settings, costs_of(b, steered[b]), judges, restart_seed, k,
                                    restarts if k < restarts else total, checkpoint_dir, progress, backend,
                                    identity=None if identity is None else f"{identity}/restart-{k}",
-                                   theta_init=detour[0] if k >= restarts else None)
+                                   theta_init=detour[0] if k >= restarts else None,
+                                   tight_costs=lambda b=b: costs_of((b, "tight"), _tight(steered[b], settings)))
         except CheckpointError as exc:
             raise RunMismatchError(f"{exc.detail}; {FRESH_HINT}") from None
         summary.branch = "" if len(steered) == 1 else str(branches[b].formula)
@@ -324,6 +326,7 @@ def _run_restart(
     backend: str,
     identity: str | None = None,
     theta_init: np.ndarray | None = None,
+    tight_costs: Callable[[], dict[str, CostFunction]] | None = None,
 ) -> RestartSummary:
     """One PI^BB run on ``trained``'s cost (``task`` steered to one route), judged by ``task`` in physics.
 
@@ -337,6 +340,7 @@ def _run_restart(
     (docs/training.md, "Two fidelities"). ``identity`` names the restart of
     the run in its checkpoints, which a resume compares (:mod:`pibb_tl.optim`).
     ``theta_init`` is where the restart begins (default ``task.theta_init``).
+    A solved result is refined with ``tight_costs()`` (:func:`_refine`).
     """
     multi = _multi_fidelity(task, settings, backend)
     start = task.theta_init if theta_init is None else theta_init
@@ -370,8 +374,25 @@ def _run_restart(
             # the fidelities disagree: the physics goes on from the kinematic result
             left = max(settings.max_updates - result.updates, settings.patience or 1)
             phases.append(("physics", np.asarray(theta), seed + 1, "-physics", left))
-    fidelity, result, theta, final, _ = done[-1]
+    continued = len(done) > 1  # the physics went on from the kinematic result
+    chosen = len(done) - 1
+    if settings.tightening and tight_costs is not None and _solved(done[-1][3]):
+        done.append(_refine(task, trained, settings, tight_costs(), judges, seed, index, restarts, checkpoint_dir,
+                            progress, multi, identity, np.asarray(done[-1][2])))
+        if _solved(done[-1][3]) and done[-1][3]["robustness"] > done[chosen][3]["robustness"]:
+            chosen = len(done) - 1  # else the refinement did not help: the result before it stays the result
+    return _summary(task, seed, done, chosen, multi, continued)
+
+
+def _summary(task: Task, seed: int, done: list[tuple], chosen: int, multi: bool, continued: bool) -> RestartSummary:
+    """A restart's record from its phases ``done`` (in the order they ran), the result that of ``chosen``.
+
+    The updates, rollouts and wall time are those of all phases, and so is
+    the learning curve (each phase's mean costs after the last's).
+    """
+    fidelity, result, theta, final, _ = done[chosen]
     first_kin = done[0][4]
+    means = [m for _, r, *_ in done for m in r.history.mean]
     return RestartSummary(
         seed=seed, theta=np.asarray(theta), cost=float(final["cost"]),
         robustness=float(final["robustness"]), smooth_robustness=float(final["smooth_robustness"]),
@@ -379,15 +400,49 @@ def _run_restart(
         **{**RunFigures.of(task, result, final["trajectory"]),
            "updates": sum(int(r.updates) for _, r, *_ in done),
            "rollouts": sum(int(r.rollouts) for _, r, *_ in done),
-           "wall_time_s": sum(float(r.wall_time_s) for _, r, *_ in done)},
+           "wall_time_s": sum(float(r.wall_time_s) for _, r, *_ in done),
+           "first_satisfied_update": first_satisfied_update(task, means),
+           "curve": [float(c) for _, r, *_ in done for c in r.history.mean_cost]},
         stop_reason=result.stop_reason,
         tracking={k: final[k] for k in TRACKING_KEYS if k in final},
         last_sample_costs=np.asarray(result.history.sample_costs[-1]) if len(result.history) else None,
         fidelity={"training": "multi" if multi else "physics",
-                  "physics_continued": len(done) > 1,
+                  "physics_continued": continued,
                   "kinematic_robustness": float(first_kin["robustness"]) if multi else None,
                   "physics_robustness_of_kinematic_result": float(done[0][3]["robustness"]) if multi else None},
     )
+
+
+def _tight(task: Task, settings: TrainSettings) -> Task:
+    """``task`` with its smoothing ``settings.tightening`` times tighter (``k1``, ``k2``)."""
+    return task.replace(**{"smoothing.k1": task.k1 * settings.tightening, "smoothing.k2": task.k2 * settings.tightening})
+
+
+def _refine(task: Task, trained: Task, settings: TrainSettings, cost_fns: dict[str, CostFunction],
+            judges: dict[str, Evaluator], seed: int, index: int, restarts: int, checkpoint_dir: Path | None,
+            progress: bool, multi: bool, identity: str | None, theta: np.ndarray) -> tuple:
+    """The last updates of a solved restart, on tight smoothing (:data:`DEFAULT_TIGHTENING`).
+
+    ``patience`` updates from ``theta`` at the exploration floor
+    (``lambda_init = lambda_min``: the restart has found its region), on the
+    cost of ``trained`` with ``k1``, ``k2`` tightened (``cost_fns``), in the
+    fidelity the restart trained in; checkpointed as ``restart-K-tight.npz``.
+    Returns the phase as :func:`_run_restart` records one; the caller keeps
+    its result only where the physics judges it solved and more robust.
+    """
+    fidelity = "kinematic" if multi else "physics"
+    config = dataclasses.replace(settings.pibb, lambda_init=settings.pibb.lambda_min)
+    pibb = PIBB(task.n_params, seed=seed + 2, theta_init=theta, config=config)
+    checkpoint = None if checkpoint_dir is None else checkpoint_dir / f"restart-{index}-tight.npz"
+    result = pibb.optimize(
+        cost_fns[fidelity], max_updates=settings.patience or 1, max_rollouts=settings.max_rollouts,
+        checkpoint=checkpoint, progress=progress,
+        description=f"{task.name} restart {index + 1}/{restarts} (tight smoothing)",
+        identity=None if identity is None else identity + "-tight",
+    )
+    refined = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
+    final = judges["physics"](refined)
+    return fidelity, result, refined, final, judges["kinematic"](refined) if fidelity == "kinematic" else final
 
 
 def _solved(info: dict[str, Any]) -> bool:
