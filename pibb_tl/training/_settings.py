@@ -94,8 +94,8 @@ class TrainSettings:
     #: (the paper's method). Other robots have one fidelity.
     fidelity: str = "multi"
     #: The smoothing of a restart's last updates, as a factor on ``k1`` and
-    #: ``k2`` (:data:`DEFAULT_TIGHTENING` for the reliable method); ``None``:
-    #: no such refinement (the paper's method).
+    #: ``k2`` (:data:`DEFAULT_TIGHTENING` for the reliable method); ``None``
+    #: or 0: no such refinement (the paper's method).
     tightening: float | None = None
     #: PI^BB's hyperparameters (samples, eliteness, lambda_init, lambda_min,
     #: lambda_max): their defaults have one home, :class:`pibb_tl.optim.PIBBConfig`.
