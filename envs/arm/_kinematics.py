@@ -195,6 +195,8 @@ class Kinematics:
         m = self.model
         qpos = np.atleast_2d(np.asarray(qpos, dtype=float))
         B = qpos.shape[0]
+        # the joints at qpos0 in every row (a gripper in the kinematic fidelity) do not turn or slide
+        still = np.all(qpos == m.qpos0, axis=0)
         xpos = np.zeros((B, m.nbody, 3))
         xmat = np.empty((B, m.nbody, 3, 3))
         xmat[:, 0] = np.eye(3)
@@ -208,7 +210,12 @@ class Kinematics:
                     x = qpos[:, adr : adr + 3].copy()
                     R = quat_to_mat(qpos[:, adr + 3 : adr + 7])
                     continue
-                anchor = x + _times(R, m.jnt_pos[j])
+                lever = _times(R, m.jnt_pos[j])
+                anchor = x + lever
+                if kind in (_HINGE, _SLIDE) and still[adr]:
+                    # a turn or slide by 0 adds exact zeros: only the anchor's rounding is kept
+                    x = anchor - lever
+                    continue
                 if kind == _HINGE:
                     R = _turn(R, self._K[j], self._K2[j], qpos[:, adr] - m.qpos0[adr])
                 elif kind == _SLIDE:
