@@ -243,8 +243,11 @@ class Kinematics:
             g = self.geom_body
             return xpos[:, g] + np.einsum("bgij,gj->bgi", xmat[:, g], self.geom_pos)
         out = np.full((xpos.shape[0], self.model.ngeom, 3), np.nan)
-        g = self.geom_body[geoms]
-        out[:, geoms] = xpos[:, g] + np.einsum("bgij,gj->bgi", xmat[:, g], self.geom_pos[geoms])
+        # geom by geom on views of its body's frames: no (B, geoms, 3, 3) copy of the
+        # frames, and the same products and sums as the batched einsum, bit for bit
+        for g in np.asarray(geoms).tolist():
+            b = self.geom_body[g]
+            out[:, g] = xpos[:, b] + np.einsum("bij,j->bi", xmat[:, b], self.geom_pos[g])
         return out
 
     def site_frame(self, qpos: np.ndarray | None, site: int, *,
