@@ -97,6 +97,33 @@ def test_forward_kinematics_matches_mujoco(which, ur5e):
     np.testing.assert_allclose(kin.site_positions(qpos, range(model.nsite)), spos, atol=1e-12)
 
 
+@pytest.mark.parametrize("which", ["toy", "ur5e"])
+def test_joints_at_qpos0_and_geoms_by_id_give_the_same_bits(which, ur5e):
+    """Issue 18's shortcuts: a joint at qpos0 in every row skips its turn; ``geoms=`` goes geom by geom.
+
+    Oracle: the same rows computed beside one row that moves every joint (no
+    shortcut), and every geom's centre from the batched path: equal to the last bit.
+    """
+    model = mujoco.MjModel.from_xml_string(TOY) if which == "toy" else ur5e
+    rng = np.random.default_rng(3)
+    moving = _random_qpos(model, rng, 40)
+    hinge_or_slide = [int(model.jnt_qposadr[j]) for j in range(model.njnt)
+                      if int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))]
+    kin = Kinematics(model)
+    for still in (hinge_or_slide[1::2], hinge_or_slide[len(hinge_or_slide) // 2 :]):
+        q = moving.copy()
+        q[:, still] = model.qpos0[still]
+        fast = kin.bodies(q)
+        full = kin.bodies(np.vstack([q, moving[:1]]))
+        for a, b in zip(fast, full):
+            assert np.array_equal(a.view(np.int64), b[:-1].view(np.int64))
+        geoms = np.arange(0, model.ngeom, 2)
+        some = kin.geom_positions(frames=fast, geoms=geoms)
+        every = kin.geom_positions(frames=fast)
+        assert np.array_equal(some[:, geoms].view(np.int64), every[:, geoms].view(np.int64))
+        assert np.isnan(np.delete(some, geoms, axis=1)).all()
+
+
 def test_site_chain_pose_and_jacobian_match_mujoco(ur5e):
     m = ur5e
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "attachment_site")
