@@ -408,8 +408,12 @@ class UR5eDMPEnv(DMPEnvBase):
         fetched that the robot's geometry overlaps at some step count as touched.
         """
         if self._bottles is None:
-            # only whether they overlap matters: a tiny cutoff prunes nearly every pair
-            self._bottles = ArmObstacles(self.model, 1e-4, groups=self._bottle_geoms, moving=self.tracker.robot_geoms)
+            # only whether they overlap matters: a tiny cutoff prunes nearly every pair; only
+            # the bottles' collision geoms (not the caps, whose centres the tracker never computes)
+            m = self.model
+            solid = {name: [g for g in geoms if m.geom_contype[g] | m.geom_conaffinity[g]]
+                     for name, geoms in self._bottle_geoms.items()}
+            self._bottles = ArmObstacles(m, 1e-4, groups=solid, moving=self.tracker.robot_geoms)
         ends = np.cumsum([r.qpos.shape[0] for r in results])
         spans = [slice(e - r.qpos.shape[0], e) for e, r in zip(ends.tolist(), results)]
         carried = np.full(qpos.shape[0], np.inf)

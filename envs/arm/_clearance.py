@@ -137,7 +137,11 @@ class ArmObstacles:
             np.abs(gap, out=gap)
             gap -= self._obst_half
             np.maximum(gap, 0.0, out=gap)
-            d = np.einsum("...i,...i->...", gap, gap)
+            # the squared norm summed x, y, z in order, as einsum sums it, without
+            # its per-element loop over a last axis of three
+            gap *= gap
+            d = gap[..., 0] + gap[..., 1]
+            d += gap[..., 2]
             np.sqrt(d, out=d)
             d -= self._arm_radius[:, None]
         d -= _SLACK
