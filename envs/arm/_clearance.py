@@ -26,6 +26,9 @@ __all__ = ["ArmObstacles", "SelfClearance"]
 # The bounds are computed from numpy kinematics, which places mesh geoms within
 # ~1e-7 m of MuJoCo's own poses: widen them by more than that to stay conservative.
 _SLACK = 1e-6
+# A one-axis bound is below the full one by no more than rounding: keep every pair it
+# cannot rule out by more than this (m).
+_AXIS_SLACK = 1e-9
 
 
 class ArmObstacles:
@@ -110,6 +113,8 @@ class ArmObstacles:
         if not static.all():
             self._obst_radius = m.geom_rbound[obst] + m.geom_margin[obst]
             self._filter = "spheres"
+            # the vertical: objects that move stand on a table, and an arm mostly passes above them
+            self._axis = 2
             return
         d = self._data
         mujoco.mj_kinematics(m, d)
@@ -118,34 +123,51 @@ class ArmObstacles:
         self._obst_center = d.geom_xpos[obst] + np.einsum("gij,gj->gi", R, aabb[:, :3])
         self._obst_half = np.einsum("gij,gj->gi", np.abs(R), aabb[:, 3:]) + m.geom_margin[obst][:, None]
         self._filter = "boxes"
+        # the boxes' thinnest axis (a table's height, a column's width) rules out the most pairs
+        self._axis = int(np.argmin(self._obst_half.sum(axis=0)))
 
     def _lower_bounds(self, G: np.ndarray) -> np.ndarray:
-        """(T, arm, obstacle geom) lower bounds on the distances at geom centres ``G`` (T, ngeom, 3)."""
+        """(T, arm, obstacle geom) lower bounds on the distances at geom centres ``G`` (T, ngeom, 3).
+
+        Only the bounds below the cutoff count (:meth:`clearances`, :meth:`maybe_contact`):
+        a one-axis bound (:attr:`_axis`) first rules out most pairs, which read
+        ``inf``; the others get the sphere-to-box (or sphere-to-sphere) bound,
+        the same arithmetic on every pair, so each value is the same to the last bit
+        whichever pairs the first test keeps.
+        """
         obst = np.flatnonzero(self._is_obstacle)
         if not self._filter:
             return np.full((G.shape[0], self._arm_geoms.size, obst.size), -np.inf)
-        p = G[:, self._arm_geoms, None, :]  # (T, arm, 1, 3)
-        # in place where it can be: these arrays are (T, arm, obstacle geoms, 3), T every step of a batch
-        if self._filter == "spheres":
-            gap = p - G[:, None, obst, :]
-            d = np.einsum("...i,...i->...", gap, gap)
-            np.sqrt(d, out=d)
-            d -= self._arm_radius[:, None]
-            d -= self._obst_radius
+        a, spheres = self._axis, self._filter == "spheres"
+        p = G[:, self._arm_geoms, a][:, :, None]  # (T, arm, 1)
+        if spheres:
+            gap = np.abs(p - G[:, None, obst, a])
+            gap -= self._arm_radius[:, None] + self._obst_radius
         else:
-            gap = p - self._obst_center
-            np.abs(gap, out=gap)
-            gap -= self._obst_half
-            np.maximum(gap, 0.0, out=gap)
-            # the squared norm summed x, y, z in order, as einsum sums it, without
-            # its per-element loop over a last axis of three
-            gap *= gap
-            d = gap[..., 0] + gap[..., 1]
-            d += gap[..., 2]
+            gap = np.abs(p - self._obst_center[:, a])
+            gap -= self._obst_half[:, a]
+            gap -= self._arm_radius[:, None]
+        # within rounding (~1e-16 m) below the full bound; NaN centres (never measured) fail it too
+        t, i, k = keep = np.nonzero(gap < self.cutoff + _AXIS_SLACK)
+        out = np.full(gap.shape, np.inf)
+        arm = G[t, self._arm_geoms[i]]  # (pairs kept, 3)
+        if spheres:
+            g = arm - G[t, obst[k]]
+            d = np.einsum("...i,...i->...", g, g)
             np.sqrt(d, out=d)
-            d -= self._arm_radius[:, None]
+            d -= self._arm_radius[i]
+            d -= self._obst_radius[k]
+        else:
+            g = arm - self._obst_center[k]
+            np.abs(g, out=g)
+            g -= self._obst_half[k]
+            np.maximum(g, 0.0, out=g)
+            d = np.einsum("...i,...i->...", g, g)
+            np.sqrt(d, out=d)
+            d -= self._arm_radius[i]
         d -= _SLACK
-        return d
+        out[keep] = d
+        return out
 
     def _pairs(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Obstacle ``name``'s columns in the bounds, and the (arm geom, obstacle geom) of each pair (cached)."""
