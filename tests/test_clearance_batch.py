@@ -146,3 +146,29 @@ def test_contacts_in_a_batch_stay_in_their_episode(env) -> None:
         alone = env.step(theta)[-1]
         assert (alone["contacts"], alone["disturbed"], alone["robustness"]) == (
             info["contacts"], info["disturbed"], info["robustness"])
+
+
+def _every_bound(obst: ArmObstacles, G: np.ndarray) -> np.ndarray:
+    """The bounds of every pair at every pose, sphere to box (or sphere), as before issue 18's one-axis test."""
+    arm, geoms = obst._arm_geoms, np.flatnonzero(obst._is_obstacle)
+    p = G[:, arm, None, :]
+    if obst._filter == "spheres":
+        gap = p - G[:, None, geoms, :]
+        d = np.sqrt(np.einsum("...i,...i->...", gap, gap)) - obst._arm_radius[:, None] - obst._obst_radius
+    else:
+        gap = np.maximum(np.abs(p - obst._obst_center) - obst._obst_half, 0.0)
+        d = np.sqrt(np.einsum("...i,...i->...", gap, gap)) - obst._arm_radius[:, None]
+    return d - 1e-6
+
+
+@pytest.mark.parametrize("group", ["obstacles", "table", "pads", "bottles", "carried B"])
+def test_the_one_axis_test_keeps_every_bound_below_the_cutoff_to_the_last_bit(env, group: str) -> None:
+    """The bounds a measurement reads (below the cutoff, at or below 0 for a contact) are every pair's, bit for bit."""
+    obst = _groups(env)[group]
+    qpos, G = _poses(env)
+    got, want = obst._lower_bounds(G), _every_bound(obst, G)
+    near = want < obst.cutoff
+    assert near.any() and (~np.isfinite(got)).any()  # both sides of the test are exercised
+    np.testing.assert_array_equal(got < obst.cutoff, near)
+    assert np.array_equal(got[near].view(np.int64), want[near].view(np.int64))
+    np.testing.assert_array_equal(got <= 0.0, want <= 0.0)
