@@ -326,17 +326,23 @@ class ArmObstacles:
         if not steps.size:
             return best
         order = np.argsort(lb[steps], axis=1)
-        bounds = np.take_along_axis(lb[steps], order, axis=1).tolist()
-        geoms, obsts = pair_geom[order].tolist(), pair_obst[order].tolist()
+        sorted_lb = np.take_along_axis(lb[steps], order, axis=1)
+        # each row's candidates are a prefix of its sorted pairs (the loop below stops at the
+        # first bound not below the best): only those go to Python, one flat list for all steps
+        keep = sorted_lb < best[steps, None]
+        ends = np.cumsum(keep.sum(axis=1)).tolist()
+        bounds, geoms, obsts = sorted_lb[keep].tolist(), pair_geom[order[keep]].tolist(), pair_obst[order[keep]].tolist()
         m, d, dist = self.model, poser.data, mujoco.mj_geomDistance
-        for i, t in enumerate(steps.tolist()):
+        start = 0
+        for t, end in zip(steps.tolist(), ends):
             poser.pose(t)
             b = float(best[t])
-            for bound, g, o in zip(bounds[i], geoms[i], obsts[i]):
-                if bound >= b:
+            for k in range(start, end):
+                if bounds[k] >= b:
                     break
-                b = min(b, dist(m, d, g, o, b, None))
+                b = min(b, dist(m, d, geoms[k], obsts[k], b, None))
             best[t] = b
+            start = end
         return best
 
 
