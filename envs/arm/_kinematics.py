@@ -197,13 +197,14 @@ class Kinematics:
         B = qpos.shape[0]
         # the joints at qpos0 in every row (a gripper in the kinematic fidelity) do not turn or slide
         still = np.all(qpos == m.qpos0, axis=0)
-        xpos = np.zeros((B, m.nbody, 3))
-        xmat = np.empty((B, m.nbody, 3, 3))
-        xmat[:, 0] = np.eye(3)
+        # each body's frames contiguous while the tree is walked (a child's products read them
+        # without a copy), stacked once at the end
+        xs = [np.zeros((B, 3))]
+        Rs = [np.broadcast_to(np.eye(3), (B, 3, 3))]
         for b in range(1, m.nbody):
             p = self.parent[b]
-            R = _times(xmat[:, p], self.offset_mat[b])
-            x = xpos[:, p] + _times(xmat[:, p], self.offset_pos[b])
+            R = _times(Rs[p], self.offset_mat[b])
+            x = xs[p] + _times(Rs[p], self.offset_pos[b])
             for j in self.joints[b]:
                 kind, adr = int(m.jnt_type[j]), int(m.jnt_qposadr[j])
                 if kind == _FREE:
@@ -226,9 +227,9 @@ class Kinematics:
             if m.body_mocapid[b] >= 0:
                 x = np.broadcast_to(m.body_pos[b], (B, 3))
                 R = np.broadcast_to(self.offset_mat[b], (B, 3, 3))
-            xpos[:, b] = x
-            xmat[:, b] = R
-        return xpos, xmat
+            xs.append(x)
+            Rs.append(R)
+        return np.stack(xs, axis=1), np.stack(Rs, axis=1)
 
     def geom_positions(self, qpos: np.ndarray | None = None, *,
                        frames: tuple[np.ndarray, np.ndarray] | None = None,
