@@ -195,20 +195,28 @@ class Kinematics:
         m = self.model
         qpos = np.atleast_2d(np.asarray(qpos, dtype=float))
         B = qpos.shape[0]
-        xpos = np.zeros((B, m.nbody, 3))
-        xmat = np.empty((B, m.nbody, 3, 3))
-        xmat[:, 0] = np.eye(3)
+        # the joints at qpos0 in every row (a gripper in the kinematic fidelity) do not turn or slide
+        still = np.all(qpos == m.qpos0, axis=0)
+        # each body's frames contiguous while the tree is walked (a child's products read them
+        # without a copy), stacked once at the end
+        xs = [np.zeros((B, 3))]
+        Rs = [np.broadcast_to(np.eye(3), (B, 3, 3))]
         for b in range(1, m.nbody):
             p = self.parent[b]
-            R = _times(xmat[:, p], self.offset_mat[b])
-            x = xpos[:, p] + _times(xmat[:, p], self.offset_pos[b])
+            R = _times(Rs[p], self.offset_mat[b])
+            x = xs[p] + _times(Rs[p], self.offset_pos[b])
             for j in self.joints[b]:
                 kind, adr = int(m.jnt_type[j]), int(m.jnt_qposadr[j])
                 if kind == _FREE:
                     x = qpos[:, adr : adr + 3].copy()
                     R = quat_to_mat(qpos[:, adr + 3 : adr + 7])
                     continue
-                anchor = x + _times(R, m.jnt_pos[j])
+                lever = _times(R, m.jnt_pos[j])
+                anchor = x + lever
+                if kind in (_HINGE, _SLIDE) and still[adr]:
+                    # a turn or slide by 0 adds exact zeros: only the anchor's rounding is kept
+                    x = anchor - lever
+                    continue
                 if kind == _HINGE:
                     R = _turn(R, self._K[j], self._K2[j], qpos[:, adr] - m.qpos0[adr])
                 elif kind == _SLIDE:
@@ -219,9 +227,9 @@ class Kinematics:
             if m.body_mocapid[b] >= 0:
                 x = np.broadcast_to(m.body_pos[b], (B, 3))
                 R = np.broadcast_to(self.offset_mat[b], (B, 3, 3))
-            xpos[:, b] = x
-            xmat[:, b] = R
-        return xpos, xmat
+            xs.append(x)
+            Rs.append(R)
+        return np.stack(xs, axis=1), np.stack(Rs, axis=1)
 
     def geom_positions(self, qpos: np.ndarray | None = None, *,
                        frames: tuple[np.ndarray, np.ndarray] | None = None,
@@ -236,8 +244,11 @@ class Kinematics:
             g = self.geom_body
             return xpos[:, g] + np.einsum("bgij,gj->bgi", xmat[:, g], self.geom_pos)
         out = np.full((xpos.shape[0], self.model.ngeom, 3), np.nan)
-        g = self.geom_body[geoms]
-        out[:, geoms] = xpos[:, g] + np.einsum("bgij,gj->bgi", xmat[:, g], self.geom_pos[geoms])
+        # geom by geom on views of its body's frames: no (B, geoms, 3, 3) copy of the
+        # frames, and the same products and sums as the batched einsum, bit for bit
+        for g in np.asarray(geoms).tolist():
+            b = self.geom_body[g]
+            out[:, g] = xpos[:, b] + np.einsum("bij,j->bi", xmat[:, b], self.geom_pos[g])
         return out
 
     def site_frame(self, qpos: np.ndarray | None, site: int, *,
