@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Fail fast: how long a run that cannot succeed takes, and what it says.
 
-    python benchmarks/bench_fail_fast.py [--seeds 1]       # about 3 minutes on 2 cores
+    python benchmarks/bench_fail_fast.py [--seeds 1]       # about a minute on 2 cores
 
 Trains ``benchmarks/fail_fast/ur5e-impossible.toml`` (a UR5e task no path
 satisfies: two 6 cm boxes 0.27 m apart held at the same time) with the
