@@ -137,7 +137,9 @@ def bench_training(rev: str, seeds: int) -> list[tuple[str, ...]]:
 
                 def verdict(r):
                     ok = "solved" if r.get("solved", r["satisfied"]) else "NOT solved"
-                    return f"{ok}, {'-'.join(r['route'])}{'' if r['route'] == PREFERRED[task] else ' (not preferred)'}"
+                    # the bottle is fetched at the route's first region; a way on to G may pass over the other
+                    preferred = r["route"][:1] == PREFERRED[task][:1]
+                    return f"{ok}, {'-'.join(r['route'])}{'' if preferred else ' (not preferred)'}"
 
                 fid = after["restarts"][after["best_restart"]]["fidelity"]
                 gap = abs(fid["kinematic_robustness"] - fid["physics_robustness_of_kinematic_result"])
