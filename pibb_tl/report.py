@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pibb_tl import plots
-from pibb_tl.files import atomic_write, refuse_link
+from pibb_tl.files import atomic_write, refuse_link, remove_stale_temporaries
 
 __all__ = ["LOG_NAME", "PATHS_NAME", "REPORT_NAME", "tensorboard_writer", "write_report", "write_training_log"]
 
@@ -163,6 +163,8 @@ def write_report(result: Any, out: str | os.PathLike[str], *, video: str | os.Pa
         ``report``, ``paths``, ``training_log`` (and ``tensorboard``).
     """
     out = Path(out)
+    # a run killed while it wrote these left temporaries; its rerun (holding the folder's lock) ends them
+    remove_stale_temporaries(out, (REPORT_NAME, PATHS_NAME, LOG_NAME))
     task = result.task
     paths = {"paths": _paths_figure(result, out), "training_log": write_training_log(result, out)}
     board = _write_tensorboard(result, out)

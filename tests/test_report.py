@@ -107,3 +107,15 @@ def test_tensorboard_events_when_a_writer_is_installed(run: Path, monkeypatch, t
         costs = [float(r["mean_cost"]) for r in csv.DictReader(f)]
     assert written[logdir] == [("cost/mean", c, u) for u, c in enumerate(costs, start=1)] + ["closed"]
     assert "video.mp4" not in (out / report.REPORT_NAME).read_text()  # no --video, no video section
+
+
+def test_a_rerun_removes_the_temporaries_a_killed_report_left(tmp_path: Path) -> None:
+    # a kill while report.html, paths.png or training_log.csv was written leaves its temporary
+    out = tmp_path / "run"
+    assert main(["train", "case1", "--out", str(out), "--quiet", "--restarts", "1", "--max-updates", "5"]) in (0, 1)
+    stale = [out / f".{name}.abc123.tmp" for name in (report.REPORT_NAME, report.PATHS_NAME, report.LOG_NAME)]
+    for path in stale:
+        path.write_bytes(b"half written")
+    assert main(["train", "case1", "--out", str(out), "--quiet", "--restarts", "1", "--max-updates", "5"]) in (0, 1)
+    assert not any(path.exists() for path in stale)
+    assert (out / report.REPORT_NAME).is_file() and (out / report.PATHS_NAME).is_file()
