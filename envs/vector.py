@@ -157,8 +157,10 @@ class DMPVectorEnv(VectorEnv):
             return super()._add_info(vector_infos, env_info, env_num)
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Close the environment."""
-        self.env.close()
+        """Close the environment (none yet where the constructor refused its arguments)."""
+        env = getattr(self, "env", None)
+        if env is not None:
+            env.close()
 
 
 def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:

@@ -67,4 +67,7 @@ def test_the_learned_reagent_theta_has_the_same_robustness_on_both_ends_of_the_r
     here, there = _episode(sys.executable), _episode(REFERENCE)
     assert here["mujoco"] == mujoco.__version__ and there["mujoco"] != here["mujoco"]
     assert here["solved"] and there["solved"] and here["grasped"] == there["grasped"] == "B"
-    assert here["robustness"] == pytest.approx(there["robustness"], rel=1e-12, abs=0.0), (here, there)
+    # MuJoCo's releases change the last digits of the physics (4.0.1 against 4.2.0: 6e-9 m on this
+    # episode): what must hold across the range is the verdict, the bottle, and the robustness to a
+    # micrometre, far below any task's margin and the 1 cm tracking bound
+    assert here["robustness"] == pytest.approx(there["robustness"], rel=0.0, abs=1e-6), (here, there)
