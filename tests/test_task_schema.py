@@ -93,19 +93,20 @@ def test_replace_runs_only_the_rules_a_change_reaches(monkeypatch):
     assert "formula" in ran and "robot_checks" not in ran and "regions" not in ran
 
 
-@pytest.mark.parametrize("changes", [
-    {"cost.margin": 0.05}, {"cost.mode": "satisfy", "cost.goal": 0.0}, {"formula": "F B & G !O"},
-    {"dmp.scaling": "g-y0"}, {"smoothing.k1": 30.0}, {"duration": 2.0}, {"pibb.samples": 8},
+@pytest.mark.parametrize("changes, in_the_file", [
+    ({"cost.margin": 0.05}, {"cost": {"margin": 0.05}}),
+    ({"cost.mode": "satisfy", "cost.goal": 0.0}, {"cost": {"mode": "satisfy", "goal": 0.0}}),
+    ({"formula": "F B & G !O"}, {"formula": "F B & G !O"}),
+    ({"dmp.scaling": "g-y0"}, {"dmp": {"scaling": "g-y0"}}),
+    ({"smoothing.k1": 30.0}, {"smoothing": {"k1": 30.0}}),
+    ({"duration": 2.0}, {"duration": 2.0}),
+    ({"pibb.samples": 8}, {"pibb": {"samples": 8}}),
 ])
-def test_replace_gives_what_reading_the_changed_file_gives(changes):
+def test_replace_gives_what_reading_the_changed_file_gives(changes, in_the_file):
     task = load_task("case2-prefer-b")
     data = task.to_dict()
-    for key, value in changes.items():
-        section, _, field = key.partition(".")
-        if field:
-            data.setdefault(section, {})[field] = value
-        else:
-            data[key] = value
+    for key, value in in_the_file.items():  # the file as a user would edit it
+        data[key] = {**data.get(key, {}), **value} if isinstance(value, dict) else value
     replaced, read = task.replace(**changes), Task.from_dict(data, source=task.source)
     for field in dataclasses.fields(Task):
         a, b = getattr(replaced, field.name), getattr(read, field.name)
