@@ -72,3 +72,14 @@ def test_the_wheel_holds_the_licences_py_typed_and_the_stream_script(wheel: zipf
     for module in ("envs/vector.py", "envs/viewer.py", "envs/dm.py"):
         assert f"pibb_tl/{module}" in names
     assert not any(n.startswith(("envs/", "assets/", "scripts/", "tests/")) for n in names)
+
+
+def test_the_wheel_holds_every_module_of_the_tree(wheel: zipfile.ZipFile) -> None:
+    # a package missing from pyproject's list installs without its modules (pibb_tl.envs.robots once did)
+    names = set(wheel.namelist())
+    for folder, installed in (("pibb_tl", "pibb_tl"), ("envs", "pibb_tl/envs")):
+        for path in (ROOT / folder).rglob("*.py"):
+            inside = f"{installed}/{path.relative_to(ROOT / folder).as_posix()}"
+            assert inside in names, f"the wheel lacks {inside}"
+    for path in (ROOT / "pibb_tl" / "tasks").glob("*.toml"):
+        assert f"pibb_tl/tasks/{path.name}" in names
