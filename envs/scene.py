@@ -38,16 +38,8 @@ from pibb_tl.regions import Region
 from pibb_tl.envs import grasp
 from pibb_tl.envs.robots import base_spec
 from pibb_tl.envs.task_geoms import (
-    COLUMN_PREFIX,
-    FOOTPRINT_PREFIX,
-    HUMAN_WORKSPACE,
-    OBSTACLE_CLEARANCE,
-    OBSTACLE_PREFIX,
-    REGION_GROUP,
-    REGION_PREFIX,
-    START_MARKER,
-    add_task_geoms,
-    as_region,
+    COLUMN_PREFIX, FOOTPRINT_PREFIX, HUMAN_WORKSPACE, OBSTACLE_CLEARANCE, OBSTACLE_PREFIX, REGION_GROUP,
+    REGION_PREFIX, START_MARKER, add_task_geoms, as_region,
 )
 
 __all__ = [

@@ -26,20 +26,7 @@ import numpy as np
 
 from pibb_tl.logic.robustness import DEFAULT_RHO_MAX
 from pibb_tl.logic.syntax import (
-    Always,
-    And,
-    Atom,
-    Bottom,
-    Compare,
-    Coord,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Top,
+    Always, And, Atom, Bottom, Compare, Coord, Eventually, Implies, Not, Or, Release, Then, ThenDual, Top,
     Until,
 )
 from pibb_tl.logic import Interval

@@ -15,16 +15,8 @@ import pytest
 import pibb_tl
 from pibb_tl.cli import main
 from pibb_tl.export import (
-    CSV_NAME,
-    JOINT_NAMES,
-    JSON_NAME,
-    UR5E_LIMITS,
-    ExportedTrajectory,
-    check_limits,
-    export,
-    joint_derivatives,
-    read_export_csv,
-    settling_tail,
+    CSV_NAME, JOINT_NAMES, JSON_NAME, UR5E_LIMITS, ExportedTrajectory, check_limits, export,
+    joint_derivatives, read_export_csv, settling_tail,
 )
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,22 +11,8 @@ from logic_oracle import formulas
 from pibb_tl.logic.parser import FormulaSyntaxError, parse
 from pibb_tl.logic.parser import MAX_DEPTH
 from pibb_tl.logic.syntax import (
-    Always,
-    And,
-    Atom,
-    Bottom,
-    Compare,
-    Coord,
-    Dist,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Top,
-    Until,
+    Always, And, Atom, Bottom, Compare, Coord, Dist, Eventually, Implies, Not, Or, Release, Then, ThenDual,
+    Top, Until,
 )
 
 A, B, C, G, O = (Atom(n) for n in "ABCGO")

@@ -17,14 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from pibb_tl.optim import (
-    PIBB,
-    CheckpointError,
-    PIBBConfig,
-    PIBBHistory,
-    PIBBResult,
-    boundcovar,
-    pibb_update,
-    pibb_weights,
+    PIBB, CheckpointError, PIBBConfig, PIBBHistory, PIBBResult, boundcovar, pibb_update, pibb_weights,
 )
 
 TARGET = np.array([0.8, -0.4, 0.3, 1.2])

@@ -15,15 +15,7 @@ import pytest
 
 from pibb_tl.dmp import DMP
 from pibb_tl.task import (
-    KEYS,
-    RULES,
-    CostSettings,
-    Task,
-    TaskFileError,
-    TaskReader,
-    builtin_tasks,
-    keys_table,
-    load_task,
+    KEYS, RULES, CostSettings, Task, TaskFileError, TaskReader, builtin_tasks, keys_table, load_task,
     section_keys,
 )
 

@@ -20,19 +20,7 @@ import pytest
 
 from pibb_tl.logic.robustness import DEFAULT_RHO_MAX
 from pibb_tl.logic.syntax import (
-    Always,
-    And,
-    Atom,
-    Compare,
-    Coord,
-    Eventually,
-    Implies,
-    Not,
-    Or,
-    Release,
-    Then,
-    ThenDual,
-    Until,
+    Always, And, Atom, Compare, Coord, Eventually, Implies, Not, Or, Release, Then, ThenDual, Until,
 )
 from pibb_tl.logic import Formula, Interval
 from pibb_tl.regions import Box, Sphere

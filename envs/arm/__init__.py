@@ -7,15 +7,7 @@ order (``_tracker``). The reach checked when a task loads is the robot registry'
 from __future__ import annotations
 
 from ._analytic_ik import (
-    AnalyticIK,
-    COS_TOL,
-    DHParameters,
-    MODEL_DH,
-    SINGULAR_TOL,
-    UR5E_DH,
-    dh_from_model,
-    forward,
-    solutions,
+    AnalyticIK, COS_TOL, DHParameters, MODEL_DH, SINGULAR_TOL, UR5E_DH, dh_from_model, forward, solutions,
 )
 from ._clearance import ArmObstacles, SelfClearance
 from ._ik import ArmIK, IKPlan, IK_STRIDE

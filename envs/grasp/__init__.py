@@ -124,47 +124,10 @@ from __future__ import annotations
 
 # The experiment's three parts, one module each; this package's face is
 # their one public face (the envs, the tests and the docs use ``grasp.<name>``).
-from . import _objects
-from ._objects import *  # noqa: F403 - its __all__, listed there once
-from ._primitives import (
-    GRASP_BELOW_TOP,
-    GRASP_PHASES,
-    PLACE_GAP,
-    PLACE_PHASES,
-    Schedule,
-    TIMING,
-    schedule,
-)
-from ._outcome import (
-    DISTURB_TILT_DEG,
-    DISTURB_TOLERANCE,
-    Executed,
-    HOLD_TOLERANCE,
-    Outcome,
-    PLACE_HEIGHT_TOLERANCE,
-    PLACE_TILT_DEG,
-    PLACE_TOLERANCE,
-    carry,
-    outcome,
-)
+# Each module lists its public names once, in its __all__; the face takes them whole.
+from . import _objects, _outcome, _primitives
+from ._objects import *  # noqa: F403
+from ._outcome import *  # noqa: F403
+from ._primitives import *  # noqa: F403
 
-__all__ = [
-    *_objects.__all__,
-    "DISTURB_TILT_DEG",
-    "DISTURB_TOLERANCE",
-    "Executed",
-    "GRASP_BELOW_TOP",
-    "GRASP_PHASES",
-    "HOLD_TOLERANCE",
-    "Outcome",
-    "PLACE_GAP",
-    "PLACE_HEIGHT_TOLERANCE",
-    "PLACE_PHASES",
-    "PLACE_TILT_DEG",
-    "PLACE_TOLERANCE",
-    "Schedule",
-    "TIMING",
-    "carry",
-    "outcome",
-    "schedule",
-]
+__all__ = [*_objects.__all__, *_primitives.__all__, *_outcome.__all__]

@@ -10,40 +10,17 @@ from __future__ import annotations
 from . import _checks
 from ._checks import *  # noqa: F403 - its __all__, listed there once
 from ._demo import (
-    DemoFileError,
-    DemoTask,
-    Demonstration,
-    MAX_DEMO_BYTES,
-    MAX_DEMO_SAMPLES,
-    check_demo_times,
-    fit_demo,
-    read_demo,
-    with_demo,
-    write_demo,
+    DemoFileError, DemoTask, Demonstration, MAX_DEMO_BYTES, MAX_DEMO_SAMPLES, check_demo_times, fit_demo,
+    read_demo, with_demo, write_demo,
 )
 from ._reader import RULES, Rule, TaskReader, builtin_tasks, read_task_file
 from ._scales import (
     EXPLORATION_FLOOR_FRACTION, EXPLORATION_FRACTION, PLATEAU_FRACTION, SMOOTHING_GAIN, TaskScales, task_scales,
 )
 from ._schema import (
-    COST_MODES,
-    CostSettings,
-    DEFAULT_COST_MODE,
-    DEFAULT_GOAL_WEIGHT,
-    DEFAULT_MARGIN,
-    DEFAULT_PATH_WEIGHT,
-    DEFAULT_SCALING,
-    DMP_DEFAULTS,
-    KEYS,
-    Key,
-    MEASURED_ON,
-    PIBB_KEYS,
-    REQUIRED,
-    ROBOTS,
-    TaskFileError,
-    default,
-    keys_table,
-    section_keys,
+    COST_MODES, CostSettings, DEFAULT_COST_MODE, DEFAULT_GOAL_WEIGHT, DEFAULT_MARGIN, DEFAULT_PATH_WEIGHT,
+    DEFAULT_SCALING, DMP_DEFAULTS, KEYS, Key, MEASURED_ON, PIBB_KEYS, REQUIRED, ROBOTS, TaskFileError,
+    default, keys_table, section_keys,
 )
 from ._task import DIRECT_COST, CostTerms, Task, load_task
 from ._detour import detour_path, detour_theta
