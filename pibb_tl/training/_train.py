@@ -23,14 +23,14 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Hashable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from pibb_tl.training._figures import RunFigures
 from pibb_tl.optim import CheckpointError
 from pibb_tl.logic.routes import Route, routes
-from pibb_tl.optim import PIBB
+from pibb_tl.optim import PIBB, PIBBConfig
 from pibb_tl.training._results import (
     FRESH_HINT, OBJECT_KEYS, RestartSummary, RunMismatchError, TrainResult, claim_checkpoints, run_identity,
     start_afresh,
@@ -344,40 +344,24 @@ def _run_restart(
     """
     multi = _multi_fidelity(task, settings, backend)
     start = task.theta_init if theta_init is None else theta_init
-    phases = [("kinematic" if multi else "physics", start, seed, "", settings.max_updates)]
+    fidelity = "kinematic" if multi else "physics"
+    phases = [_Phase(fidelity, start, seed, "", settings.max_updates, f" ({fidelity})" if multi else "",
+                     settings.pibb, settings.converge_updates, trained)]
     done: list = []
     while phases:
-        fidelity, theta_init, phase_seed, suffix, budget = phases.pop(0)
-        # A task with a demonstration ([dmp] init) starts every restart from its fit.
-        pibb = PIBB(task.n_params, seed=phase_seed, theta_init=theta_init, config=settings.pibb)
-        checkpoint = None
-        if checkpoint_dir is not None:
-            checkpoint_dir.mkdir(parents=True, exist_ok=True)
-            checkpoint = checkpoint_dir / f"restart-{index}{suffix}.npz"
-        result = pibb.optimize(
-            cost_fns[fidelity],
-            max_updates=budget,
-            max_rollouts=settings.max_rollouts,
-            converge_updates=settings.converge_updates,
-            checkpoint=checkpoint,
-            progress=progress,
-            callback=plateau_rule(settings.patience, settings.min_improvement, trained),
-            callback_reason="plateau",
-            description=f"{task.name} restart {index + 1}/{restarts}" + (f" ({fidelity})" if multi else ""),
-            identity=None if identity is None else identity + suffix,
-        )
-        theta = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
-        final = judges["physics"](theta)
-        judged = judges["kinematic"](theta) if fidelity == "kinematic" else final
-        done.append((fidelity, result, theta, final, judged))
-        if fidelity == "kinematic" and judged["satisfied"] and not _solved(final):
+        phase = phases.pop(0)
+        done.append(_run_phase(phase, task, settings, cost_fns[phase.fidelity], judges, index, restarts,
+                               checkpoint_dir, progress, identity))
+        _, result, theta, final, judged = done[-1]
+        if phase.fidelity == "kinematic" and judged["satisfied"] and not _solved(final):
             # the fidelities disagree: the physics goes on from the kinematic result
             left = max(settings.max_updates - result.updates, settings.patience or 1)
-            phases.append(("physics", np.asarray(theta), seed + 1, "-physics", left))
+            phases.append(_Phase("physics", np.asarray(theta), seed + 1, "-physics", left, " (physics)",
+                                 settings.pibb, settings.converge_updates, trained))
     continued = len(done) > 1  # the physics went on from the kinematic result
     chosen = len(done) - 1
     if settings.tightening and tight_costs is not None and _solved(done[-1][3]):
-        done.append(_refine(task, trained, settings, tight_costs(), judges, seed, index, restarts, checkpoint_dir,
+        done.append(_refine(task, settings, tight_costs(), judges, seed, index, restarts, checkpoint_dir,
                             progress, multi, identity, np.asarray(done[-1][2])))
         if _solved(done[-1][3]) and done[-1][3]["robustness"] > done[chosen][3]["robustness"]:
             chosen = len(done) - 1  # else the refinement did not help: the result before it stays the result
@@ -418,31 +402,73 @@ def _tight(task: Task, settings: TrainSettings) -> Task:
     return task.replace(**{"smoothing.k1": task.k1 * settings.tightening, "smoothing.k2": task.k2 * settings.tightening})
 
 
-def _refine(task: Task, trained: Task, settings: TrainSettings, cost_fns: dict[str, CostFunction],
-            judges: dict[str, Evaluator], seed: int, index: int, restarts: int, checkpoint_dir: Path | None,
-            progress: bool, multi: bool, identity: str | None, theta: np.ndarray) -> tuple:
+class _Phase(NamedTuple):
+    """One PI^BB run of a restart: the main run, the physics going on, or the tight smoothing."""
+
+    fidelity: str
+    theta_init: np.ndarray
+    seed: int
+    #: of its checkpoint (``restart-K{suffix}.npz``) and of its identity
+    suffix: str
+    budget: int
+    #: shown on its progress bar after "restart K/N"
+    label: str
+    config: PIBBConfig
+    converge_updates: int
+    #: the task whose satisfaction arms the plateau rule; None: no plateau rule (the phase runs its budget)
+    plateau_task: Task | None
+
+
+def _run_phase(phase: _Phase, task: Task, settings: TrainSettings, cost_fn: CostFunction,
+               judges: dict[str, Evaluator], index: int, restarts: int, checkpoint_dir: Path | None,
+               progress: bool, identity: str | None) -> tuple:
+    """Run ``phase`` on ``cost_fn`` and judge its result: ``(fidelity, result, theta, physics info, its own info)``.
+
+    The theta is the phase's best (``keep_best``) or its final mean; the
+    physics judges it, and for a kinematic phase the kinematic episode too.
+    """
+    # A task with a demonstration ([dmp] init) starts every restart from its fit.
+    pibb = PIBB(task.n_params, seed=phase.seed, theta_init=phase.theta_init, config=phase.config)
+    checkpoint = None
+    if checkpoint_dir is not None:
+        checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        checkpoint = checkpoint_dir / f"restart-{index}{phase.suffix}.npz"
+    result = pibb.optimize(
+        cost_fn,
+        max_updates=phase.budget,
+        max_rollouts=settings.max_rollouts,
+        converge_updates=phase.converge_updates,
+        checkpoint=checkpoint,
+        progress=progress,
+        callback=None if phase.plateau_task is None else plateau_rule(
+            settings.patience, settings.min_improvement, phase.plateau_task),
+        callback_reason="plateau",
+        description=f"{task.name} restart {index + 1}/{restarts}{phase.label}",
+        identity=None if identity is None else identity + phase.suffix,
+    )
+    theta = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
+    final = judges["physics"](theta)
+    return phase.fidelity, result, theta, final, judges["kinematic"](theta) if phase.fidelity == "kinematic" else final
+
+
+def _refine(task: Task, settings: TrainSettings, cost_fns: dict[str, CostFunction], judges: dict[str, Evaluator],
+            seed: int, index: int, restarts: int, checkpoint_dir: Path | None, progress: bool, multi: bool,
+            identity: str | None, theta: np.ndarray) -> tuple:
     """The last updates of a solved restart, on tight smoothing (:data:`DEFAULT_TIGHTENING`).
 
     ``patience`` updates from ``theta`` at the exploration floor
     (``lambda_init = lambda_min``: the restart has found its region), on the
-    cost of ``trained`` with ``k1``, ``k2`` tightened (``cost_fns``), in the
-    fidelity the restart trained in; checkpointed as ``restart-K-tight.npz``.
-    Returns the phase as :func:`_run_restart` records one; the caller keeps
-    its result only where the physics judges it solved and more robust.
+    cost of the restart's task with ``k1``, ``k2`` tightened (``cost_fns``),
+    in the fidelity the restart trained in; checkpointed as
+    ``restart-K-tight.npz``. Returns the phase as :func:`_run_phase` does; the
+    caller keeps its result only where the physics judges it solved and more
+    robust.
     """
     fidelity = "kinematic" if multi else "physics"
     config = dataclasses.replace(settings.pibb, lambda_init=settings.pibb.lambda_min)
-    pibb = PIBB(task.n_params, seed=seed + 2, theta_init=theta, config=config)
-    checkpoint = None if checkpoint_dir is None else checkpoint_dir / f"restart-{index}-tight.npz"
-    result = pibb.optimize(
-        cost_fns[fidelity], max_updates=settings.patience or 1, max_rollouts=settings.max_rollouts,
-        checkpoint=checkpoint, progress=progress,
-        description=f"{task.name} restart {index + 1}/{restarts} (tight smoothing)",
-        identity=None if identity is None else identity + "-tight",
-    )
-    refined = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
-    final = judges["physics"](refined)
-    return fidelity, result, refined, final, judges["kinematic"](refined) if fidelity == "kinematic" else final
+    phase = _Phase(fidelity, theta, seed + 2, "-tight", settings.patience or 1, " (tight smoothing)", config, 1, None)
+    return _run_phase(phase, task, settings, cost_fns[fidelity], judges, index, restarts, checkpoint_dir, progress,
+                      identity)
 
 
 def _solved(info: dict[str, Any]) -> bool:
