@@ -27,6 +27,7 @@ import itertools
 
 import numpy as np
 
+from pibb_tl.task._scales import bounding_box
 from pibb_tl.task._task import Task
 
 __all__ = ["MAX_CELLS", "detour_path", "detour_theta"]
@@ -57,10 +58,8 @@ def detour_path(task: Task) -> np.ndarray | None:
         return None
     r = task.scales.feature
     start, goal = np.asarray(task.start, float), np.asarray(task.goal, float)
-    boxes = [start, goal] + [np.asarray(task.regions[n].center) + s * np.asarray(task.regions[n].half_extent)
-                             for n in task.regions for s in (-1.0, 1.0)]
     # the task's own box, unpadded: a way round outside it would leave the workspace the task describes
-    lo, hi = np.min(boxes, axis=0), np.max(boxes, axis=0)
+    lo, hi = bounding_box((start, goal), task.regions)
     cell = max(r / 2, float(np.prod(hi - lo) / MAX_CELLS) ** (1 / len(lo)))
     shape = tuple(int(n) for n in np.maximum(np.ceil((hi - lo) / cell), 1).astype(int) + 1)
     axes = [lo[d] + cell * np.arange(shape[d]) for d in range(len(lo))]

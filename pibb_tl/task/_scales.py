@@ -52,6 +52,7 @@ from pibb_tl.regions import Region
 
 __all__ = [
     "TaskScales",
+    "bounding_box",
     "task_scales",
     "EXPLORATION_FRACTION",
     "EXPLORATION_FLOOR_FRACTION",
@@ -120,6 +121,21 @@ class TaskScales(NamedTuple):
         return PLATEAU_FRACTION * self.margin
 
 
+def bounding_box(points: Iterable[np.ndarray], regions: Mapping[str, Region]) -> tuple[np.ndarray, np.ndarray]:
+    """The corners (D,), (D,) (m) of the axis-aligned box that holds ``points`` and every region's box."""
+    lows, highs = [], []
+    for p in points:
+        p = np.asarray(p, dtype=float)
+        lows.append(p)
+        highs.append(p)
+    for region in regions.values():
+        c = np.asarray(region.center, dtype=float)
+        h = np.asarray(region.half_extent, dtype=float)
+        lows.append(c - h)
+        highs.append(c + h)
+    return np.min(lows, axis=0), np.max(highs, axis=0)
+
+
 def task_scales(
     points: Iterable[np.ndarray],
     regions: Mapping[str, Region],
@@ -141,18 +157,9 @@ def task_scales(
     samples : int
         Samples per trajectory.
     """
-    lows, highs = [], []
-    for p in points:
-        p = np.asarray(p, dtype=float)
-        lows.append(p)
-        highs.append(p)
-    for region in regions.values():
-        c = np.asarray(region.center, dtype=float)
-        h = np.asarray(region.half_extent, dtype=float)
-        lows.append(c - h)
-        highs.append(c + h)
+    low, high = bounding_box(points, regions)
     sizes = [regions[n].inradius for n in names if n in regions]
-    extent = float(np.max(np.max(highs, axis=0) - np.min(lows, axis=0)))
+    extent = float(np.max(high - low))
     if extent <= 0.0:  # a task that stays at one point: size it by its regions, or 1 m
         extent = max(min(sizes, default=0.0), 1.0)
     feature = min(sizes) if sizes else EXPLORATION_FRACTION * extent

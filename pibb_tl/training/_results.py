@@ -22,6 +22,7 @@ overflowed) is written as ``null``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -262,9 +263,12 @@ class TrainResult:
         placed and no other bottle disturbed (the env's ``info["solved"]``)."""
         return bool(self.satisfied and self.outcome.get("solved", True))
 
-    @property
+    @functools.cached_property
     def findings(self) -> list:
-        """Why the result holds or fails, where it binds (:func:`pibb_tl.diagnosis.diagnose`)."""
+        """Why the result holds or fails, where it binds (:func:`pibb_tl.diagnosis.diagnose`).
+
+        Computed once: ``result.json``, the trajectory plot and the CLI's verdict all read it, and a
+        failed run's diagnosis plans a path round the obstacles (the ``resolution`` finding)."""
         from pibb_tl.diagnosis import diagnose
 
         chosen = self.restarts[self.best_restart]
