@@ -1,26 +1,34 @@
-"""Two fidelities on the UR5e: one command, prints markdown tables.
+"""The UR5e's fidelities (physics, kinematic, plan): one command, prints markdown tables.
 
     python benchmarks/bench_fidelity.py [--task ur5e-reagent] [--repeats 5]
                                         [--train] [--seeds 3] [--baseline REV]
+                                        [--suite] [--suite-seeds 5] [--jobs 2] [--sets SET ...]
 
 Rows:
 
 * **episodes**: an update's 20 samples of the task (for the reagent tasks round
   a hand-made way through B, so that they grasp and place as a training's
-  later updates do, ``bench_ur5e.via_b_samples``), the kinematic fidelity
-  against the physics, batched (``step_batch``, the way training runs them)
-  and one by one (``step``), interleaved, best of ``--repeats`` (target: the
-  kinematic episode at least 8x cheaper);
+  later updates do, ``bench_ur5e.via_b_samples``), the kinematic and the plan
+  fidelity against the physics, batched (``step_batch``, the way training
+  runs them) and one by one (``step``), interleaved, best of ``--repeats``
+  (target: at least 8x cheaper);
 * **training** (``--train``): ``pibb-tl train`` of ``ur5e-reagent`` and
   ``ur5e-reagent-prefer-a``, seeds ``0 .. --seeds - 1``, with today's defaults
-  (two fidelities) against git revision ``--baseline`` (default ``64ca5d7``,
+  (three fidelities) against git revision ``--baseline`` (default ``64ca5d7``,
   physics only), each in a subprocess of its own, one after the other; the
   verdict, route, updates and wall time of each, the ratio of the wall times,
   and the training's wall time in units of the wall time of 100 physics
   episodes of its learned theta measured in the same run (batched 20 at a
   time, as training runs them; target: at most 100), and the gap between the
-  kinematic and the physics robustness of the chosen restart's first result
-  (``result.json``'s ``fidelity``).
+  first fidelity's and the physics robustness of the chosen restart's first
+  result (``result.json``'s ``fidelity``);
+* **suite** (``--suite``): every UR5e task of the suite's sets and the UR5e
+  built-ins, ``--suite-seeds`` seeds each, trained with today's defaults
+  (``fidelity="plan"``) and with ``fidelity="kinematic"`` (the two-fidelity
+  rule that was the default before, the same results bit for bit), the runs
+  of both interleaved, ``--jobs`` at a time: satisfied (and solved) runs, the
+  median and worst wall time, and how many runs went on in the kinematic
+  fidelity.
 
 The baseline runs from a copy of the revision's tree (``git archive``) put
 first on ``PYTHONPATH``, with this checkout's dependencies.
@@ -59,8 +67,8 @@ def _timed(fn) -> float:
     return time.perf_counter() - t
 
 
-def bench_episodes(task: str, repeats: int) -> list[tuple[str, str, str]]:
-    envs = {f: UR5eDMPEnv(task=task, fidelity=f) for f in ("physics", "kinematic")}
+def bench_episodes(task: str, repeats: int) -> list[tuple[str, str, str, str]]:
+    envs = {f: UR5eDMPEnv(task=task, fidelity=f) for f in ("physics", "kinematic", "plan")}
     thetas = via_b_samples(envs["physics"], 20)
 
     def batch(env):
@@ -79,9 +87,9 @@ def bench_episodes(task: str, repeats: int) -> list[tuple[str, str, str]]:
             best[f, "one"] = min(best[f, "one"], _timed(lambda: one_by_one(env)) / len(thetas))
     rows = []
     for m, label in (("batch", "batched (step_batch)"), ("one", "one by one (step)")):
-        p, k = best["physics", m], best["kinematic", m]
+        p, k, q = best["physics", m], best["kinematic", m], best["plan", m]
         rows.append((f"{task}: an update's 20 episodes, {label}", f"physics {p * 1e3:.1f} ms, kinematic "
-                     f"{k * 1e3:.1f} ms per episode", f"{p / k:.1f}x"))
+                     f"{k * 1e3:.2f} ms, plan {q * 1e3:.2f} ms per episode", f"{p / k:.1f}x", f"{p / q:.1f}x"))
     for env in envs.values():
         env.close()
     return rows
@@ -142,13 +150,14 @@ def bench_training(rev: str, seeds: int) -> list[tuple[str, ...]]:
                     return f"{ok}, {'-'.join(r['route'])}{'' if preferred else ' (not preferred)'}"
 
                 fid = after["restarts"][after["best_restart"]]["fidelity"]
-                gap = abs(fid["kinematic_robustness"] - fid["physics_robustness_of_kinematic_result"])
+                first = fid["first_result"]
+                gap = abs(first[fid["training"]] - first["physics"])
                 rows.append((f"{task} seed {seed}",
                              f"{verdict(before)}, {before['updates']} upd, {before['wall_time_s']:.1f} s",
                              f"{verdict(after)}, {after['updates']} upd, {after['wall_time_s']:.1f} s",
                              f"{before['wall_time_s'] / after['wall_time_s']:.1f}x",
                              f"{hundred:.1f} s", f"{100 * after['wall_time_s'] / hundred:.0f}",
-                             f"{gap:.1e} m{', physics went on' if fid['physics_continued'] else ''}"))
+                             f"{gap:.1e} m" + "".join(f", went on in {f}" for f in fid["went_on"])))
     return rows
 
 
@@ -159,16 +168,67 @@ def main() -> None:
     p.add_argument("--train", action="store_true", help="also train the reagent tasks against --baseline")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--baseline", default="64ca5d7", help="git revision of the physics-only training")
+    p.add_argument("--suite", action="store_true", help="also train the suite's UR5e tasks, plan against kinematic")
+    p.add_argument("--suite-seeds", type=int, default=5)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--sets", nargs="+", default=None, help="only these suite sets (default: all)")
     args = p.parse_args()
-    print("| episodes | cost | physics / kinematic |\n|---|---|---|")
+    print("| episodes | cost | physics / kinematic | physics / plan |\n|---|---|---|---|")
     for row in bench_episodes(args.task, args.repeats):
         print("| " + " | ".join(row) + " |")
     if args.train:
-        print(f"\n| training | before ({args.baseline}, physics only) | after (two fidelities) | before / after "
-              "| 100 physics episodes of the result | training in physics episodes | kinematic vs physics "
-              "robustness of the result |\n|---|---|---|---|---|---|---|")
+        print(f"\n| training | before ({args.baseline}, physics only) | after (three fidelities) | before / after "
+              "| 100 physics episodes of the result | training in physics episodes | plan vs physics "
+              "robustness of the first result |\n|---|---|---|---|---|---|---|")
         for row in bench_training(args.baseline, args.seeds):
             print("| " + " | ".join(row) + " |", flush=True)
+    if args.suite:
+        print("\n| task (set) | satisfied (solved), plan / kinematic first | median wall (s), plan / kinematic | "
+              "worst wall (s), plan / kinematic | kinematic / plan (median) | runs that went on in kinematic |"
+              "\n|---|---|---|---|---|---|")
+        for row in bench_suite_ur5e(args.suite_seeds, args.jobs, args.sets):
+            print("| " + " | ".join(row) + " |", flush=True)
+
+
+def suite_ur5e_tasks(sets: list[str] | None = None) -> list[tuple[str, str]]:
+    """``(path or built-in name, set)`` of every UR5e task of the suite's sets (``sets``: only those) and of the
+    built-ins."""
+    from pibb_tl.task import builtin_tasks
+
+    found = [(str(f), f.parent.name) for f in sorted((ROOT / "benchmarks" / "suite").glob("*/*.toml"))
+             if 'robot = "ur5e"' in f.read_text() and (sets is None or f.parent.name in sets)]
+    return found + [(name, "built-in") for name in builtin_tasks() if name.startswith("ur5e")]
+
+
+def bench_suite_ur5e(seeds: int, jobs: int, sets: list[str] | None = None) -> list[tuple[str, ...]]:
+    import statistics
+    from concurrent.futures import ThreadPoolExecutor
+
+    from bench_suite import _run
+
+    tasks = suite_ur5e_tasks(sets)
+    work = [(t, s, f) for t, _ in tasks for s in range(seeds) for f in ("plan", "kinematic")]
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        runs = list(pool.map(lambda w: _run(ROOT, w[0], w[1], 900, {"fidelity": w[2]}), work))
+    rows = []
+    for i, (task, part) in enumerate(tasks):
+        mine = runs[i * 2 * seeds:(i + 1) * 2 * seeds]
+        by = {f: [r for r, (_, _, g) in zip(mine, work[i * 2 * seeds:]) if g == f] for f in ("plan", "kinematic")}
+
+        def sat(rs):
+            ok = [r for r in rs if "error" not in r]
+            return f"{sum(r['satisfied'] for r in ok)} ({sum(r['solved'] for r in ok)})/{len(rs)}"
+
+        def walls(rs):
+            return [r["wall_s"] for r in rs if "error" not in r] or [float("nan")]
+
+        med = {f: statistics.median(walls(rs)) for f, rs in by.items()}
+        went = sum(1 for r in by["plan"] if r.get("went_on"))
+        rows.append((f"{Path(task).stem} ({part})", f"{sat(by['plan'])} / {sat(by['kinematic'])}",
+                     f"{med['plan']:.1f} / {med['kinematic']:.1f}",
+                     f"{max(walls(by['plan'])):.1f} / {max(walls(by['kinematic'])):.1f}",
+                     f"{med['kinematic'] / med['plan']:.1f}x", f"{went}/{seeds}"))
+    return rows
 
 
 if __name__ == "__main__":

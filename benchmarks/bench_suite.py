@@ -79,7 +79,7 @@ import pibb_tl
 from pibb_tl.training import evaluate, train
 task = pibb_tl.load_task(sys.argv[2])
 t0 = time.perf_counter()
-result = train(task, seed=int(sys.argv[3]), progress=False)
+result = train(task, seed=int(sys.argv[3]), progress=False, **json.loads(sys.argv[5] if len(sys.argv) > 5 else "{}"))
 wall = time.perf_counter() - t0
 info = evaluate(result.task, result.theta)
 preferred = None
@@ -101,14 +101,23 @@ if len(found) > 1:
     preferred = bool(found[0].formula.robustness(Y, regions=regions, **timing) > 0)
 print(json.dumps({"satisfied": bool(result.satisfied), "preferred": preferred,
                   "robustness": float(result.robustness), "route": result.route, "wall_s": wall,
-                  "contacts": int(info.get("contacts", 0)), "tracking_error_max": float(info.get("tracking_error_max", 0.0))}))
+                  "contacts": int(info.get("contacts", 0)), "tracking_error_max": float(info.get("tracking_error_max", 0.0)),
+                  "updates": int(result.updates), "solved": bool(info.get("solved", result.satisfied)),
+                  "went_on": getattr(result.restarts[result.best_restart], "fidelity", {}).get("went_on")}))
 """
 
 
-def _run(code: Path, task: str, seed: int, timeout: float | None = None) -> dict:
+def _run(code: Path, task: str, seed: int, timeout: float | None = None, overrides: dict | None = None) -> dict:
+    """One training of ``task`` (a built-in name or a path) in a fresh interpreter on the code at ``code``.
+
+    ``overrides``: :func:`pibb_tl.train` keywords (JSON values). Returns the
+    run's figures (``satisfied``, ``preferred``, ``robustness``, ``wall_s``...)
+    or ``{"error": ...}``.
+    """
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=str(code))
     try:
-        proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT)],
+        proc = subprocess.run([sys.executable, "-c", _RUN, str(code), task, str(seed), str(ROOT),
+                               json.dumps(overrides or {})],
                               capture_output=True, text=True, env=env, cwd=str(code), timeout=timeout)
     except subprocess.TimeoutExpired:
         # an unsatisfied run may go through every restart (many minutes on the UR5e): a row, not a hang

@@ -371,7 +371,7 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"actions must have shape (M, {self.n_params}), got {arr.shape}")
         # Row by row, as step() does: a batched matrix product rounds differently.
         planned = [np.asarray(self.task.dmp.positions(self.check_action(a)), dtype=np.float64) for a in arr]
-        infos = [self._score(p, e, x) for p, (e, x) in zip(planned, self._execute_batch(planned))]
+        infos = self._score_batch(planned, self._execute_batch(planned))
         if infos:
             self._last_info = infos[-1]
         return np.array([-i["cost"] for i in infos], dtype=float), infos
@@ -384,14 +384,27 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
             out.append(self._execute(p))
         return out
 
-    def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
-        """The ``info`` of an episode (robustness, costs...) from its trajectories."""
+    def _score_batch(self, planned: list[np.ndarray],
+                     executed: list[tuple[np.ndarray, dict[str, Any]]]) -> list[dict[str, Any]]:
+        """The ``info`` of each episode of a batch (:meth:`_score`); a subclass may score them together."""
+        return [self._score(p, e, x) for p, (e, x) in zip(planned, executed)]
+
+    def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any],
+               robustness: tuple[float, float] | None = None) -> dict[str, Any]:
+        """The ``info`` of an episode (robustness, costs...) from its trajectories.
+
+        ``robustness``: the formula's exact and smoothed robustness of
+        ``executed`` (m), where the caller computed them already (a batch).
+        """
         task = self.task
         # A robot's execution reports its clearances from the obstacles: the
         # whole robot, not only the end effector, must keep the formula.
         clearances = extra.get("clearances")
-        rho = float(task.robustness(executed, clearances=clearances))
-        rho_s = float(task.robustness(executed, smooth=True, clearances=clearances))
+        if robustness is None:
+            rho = float(task.robustness(executed, clearances=clearances))
+            rho_s = float(task.robustness(executed, smooth=True, clearances=clearances))
+        else:
+            rho, rho_s = robustness
         # A robot's implicit conjuncts (the UR5e: the table top, the joint speed
         # limits), in metres: a hard min, so the smoothed value stays a sound
         # under-approximation of the exact one.

@@ -57,7 +57,7 @@ on the end effector only (``measured_on = "end_effector"``). So
 ``implicit_robustness``    the implicit conjuncts (m): ``min(table clearance,
                            self clearance, speed margin)``, see "What
                            satisfied means"
-``fidelity``               ``"physics"`` or ``"kinematic"``
+``fidelity``               ``"physics"``, ``"kinematic"`` or ``"plan"``
 =========================  ====================================================
 
 A task with ``[objects]`` (the reagent tasks: bottles, a rack;
@@ -117,6 +117,18 @@ where it is let go; the gripper stays open; a bottle the robot's geometry
 overlaps counts as ``disturbed``; none is ``dropped``. ``placed`` is judged
 from that geometry by the same rules as the physics. Training runs its
 updates on this fidelity and lets the physics judge (:mod:`pibb_tl.training`).
+``fidelity="plan"`` is cheaper again: the executed motion is the DMP path
+itself, with its IK (the closed form) planned for all episodes of a batch at
+once; no primitive is inserted and nothing is measured on the robot's
+geometry. The formula's regions and obstacles are measured on the path (the
+end effector: ``clearances`` is absent), and the implicit conjuncts are the
+joint-speed margin of the planned joints alone; ``info`` holds the path
+(``ee_positions``, the flange where the IK fails), ``joint_positions``,
+``joint_limit_hits``, ``ik_failures``, ``unreachable`` and the joint-speed
+keys, and ``solved`` is None: no contact, table, self-contact or bottle is
+judged in this fidelity. It is the first fidelity of a training's restart
+(:mod:`pibb_tl.training`, docs/training.md "Three fidelities"); a plan
+episode renders no motion.
 
 **State after reset**: the ``home`` keyframe with the arm moved to the IK
 solution of the task's start point (solved from ``home``, at rest, the servos
@@ -153,7 +165,7 @@ __all__ = ["FIDELITIES", "JOINT_SPEED_LIMIT", "NTHREAD_ENV", "SPEED_BAND", "TRAC
            "physics_threads"]
 
 #: The episode fidelities (see the module docstring).
-FIDELITIES = ("physics", "kinematic")
+FIDELITIES = ("physics", "kinematic", "plan")
 #: The UR5e's published joint speed limit, every joint (rad/s): 180 deg/s (UR5e
 #: User Manual, e-Series, technical specifications; :data:`pibb_tl.export.UR5E_LIMITS`).
 JOINT_SPEED_LIMIT = math.radians(180.0)
@@ -216,12 +228,15 @@ class UR5eDMPEnv(DMPEnvBase):
         whatever the count). Default: the environment variable
         :data:`NTHREAD_ENV` (``PIBB_TL_NTHREAD``), else the machine's CPUs.
         A sweep's Ray task sets it to the CPUs Ray gave the run.
-    fidelity : {"physics", "kinematic"}
+    fidelity : {"physics", "kinematic", "plan"}
         ``"physics"`` (the default): the arm executes the plan in MuJoCo.
         ``"kinematic"``: the executed motion is taken to be the IK plan, no
-        physics step runs (the module docstring, "Fidelities"); about an
-        order of magnitude cheaper, for the many episodes of a training
-        whose candidates the physics then judges (:mod:`pibb_tl.training`).
+        physics step runs (the module docstring, "Fidelities"); about five
+        times cheaper, for the many episodes of a training whose candidates
+        the physics then judges (:mod:`pibb_tl.training`). ``"plan"``: the
+        DMP path and its IK only, the formula on the path and the joint
+        speeds on the IK (about fifty times cheaper than the physics);
+        ``solved`` is None there.
     **options
         ``theta_max``, ``render_mode``, ``width``, ``height``,
         ``render_fps``: see :class:`~pibb_tl.envs.base.DMPEnvBase`; the frame
@@ -358,6 +373,10 @@ class UR5eDMPEnv(DMPEnvBase):
             def callback(t: int, data: mujoco.MjData) -> None:
                 viewer.play_step(t, dt)  # data is self.data, the viewer's, at step t
 
+        if self.fidelity == "plan":
+            achieved, info = self._planned([planned])[0]
+            self._trail = [info["ee_positions"]]
+            return achieved, info
         if self.fidelity == "kinematic":
             res, bottles = self._kinematic([targets], [sched])[0]
             if callback is not None:
@@ -374,6 +393,8 @@ class UR5eDMPEnv(DMPEnvBase):
     def _execute_batch(self, planned: list[np.ndarray]) -> list[tuple[np.ndarray, dict[str, Any]]]:
         """All episodes at once: the physics on the rollout threads (bit-identical to one by one)."""
         self._reset_state()
+        if self.fidelity == "plan":
+            return self._planned(planned)
         scheduled = [self._schedule(p) for p in planned]
         if self.fidelity == "kinematic":
             results = self._kinematic([t for t, _, _ in scheduled], [s for _, s, _ in scheduled])
@@ -383,6 +404,46 @@ class UR5eDMPEnv(DMPEnvBase):
         if results:
             self._trail = [results[-1][0].ee_positions]
         return [self._tracking_info(r, s, b) for (r, b), (_, s, _) in zip(results, scheduled)]
+
+    def _planned(self, planned: list[np.ndarray]) -> list[tuple[np.ndarray, dict[str, Any]]]:
+        """The plan fidelity's episodes of DMP paths (each (T, D), m): the paths and their IK, planned together.
+
+        The IK of every path is one batch (the rows are independent, so a
+        batch equals its episodes alone); where a point has no IK solution
+        the episode's path is the flange's at the best-effort joints (the
+        closed form's forward kinematics, to 1e-9 m of MuJoCo's).
+        """
+        if not planned:
+            return []
+        targets = np.stack([self._lift(p) for p in planned])
+        tr = self.tracker
+        out = []
+        for p, plan in zip(targets, tr.plan_batch(targets)):
+            Q = plan.joint_positions
+            if plan.failures == 0:
+                ee = p
+            else:  # the closed form's forward kinematics of all points at once where the arm has one
+                ee = tr.analytic.site_position(Q) if tr.analytic is not None else np.array([tr.site_position(q) for q in Q])
+            peak, over, speed_margin = self._speeds(Q)
+            out.append((ee[:, : self.task.dimension].copy(), {
+                "ee_positions": ee, "planned_ee_positions": p, "joint_positions": Q,
+                "joint_limit_hits": int(plan.limit_hits), "ik_failures": int(plan.failures),
+                "unreachable": plan.failures > 0, "joint_speed_max": peak, "joint_speed_violations": over,
+                "joint_speed_limit": JOINT_SPEED_LIMIT, "joint_speed_margin": speed_margin,
+                "implicit_robustness": speed_margin, "fidelity": self.fidelity}))
+        return out
+
+    def _speeds(self, joint_positions: np.ndarray) -> tuple[float, int, float]:
+        """The joint-speed figures of executed joints (T, 6) (rad) at the control rate.
+
+        ``(peak, steps over the limit, margin)``: the fastest joint speed
+        (rad/s), the steps with a joint over :data:`JOINT_SPEED_LIMIT`, and the
+        speed conjunct (m; the module docstring, "What satisfied means").
+        """
+        speeds = np.abs(np.diff(joint_positions, axis=0)) / self.dt  # every executed step (rad/s)
+        peak = float(speeds.max()) if speeds.size else 0.0
+        over = int(np.count_nonzero(np.any(speeds > JOINT_SPEED_LIMIT, axis=1)))
+        return peak, over, float(self.task.margin / SPEED_BAND * (1.0 - peak / JOINT_SPEED_LIMIT))
 
     def _kinematic(self, targets: list[np.ndarray], scheds: list[grasp.Schedule | None]) -> list:
         """The kinematic episodes of scheduled targets: the IK plan, a carried bottle riding with the pads.
@@ -436,9 +497,7 @@ class UR5eDMPEnv(DMPEnvBase):
         extra: dict[str, Any] = {}
         table = self._table_signal(res, sched, None if bottles is None else bottles[0])
         itself = res.self_clearance if res.self_clearance is not None else np.full(table.shape, np.inf)
-        speeds = np.abs(np.diff(res.joint_positions, axis=0)) / self.dt  # every executed step (rad/s)
-        peak = float(speeds.max()) if speeds.size else 0.0
-        over = int(np.count_nonzero(np.any(speeds > JOINT_SPEED_LIMIT, axis=1)))
+        peak, over, speed_margin = self._speeds(res.joint_positions)
         if sched is not None:
             # one row per DMP sample; a primitive's clearances count at the sample it follows
             extra = self._objects_info(res, sched, None if bottles is None else bottles[1])
@@ -453,7 +512,6 @@ class UR5eDMPEnv(DMPEnvBase):
         achieved = res.ee_positions[:, :D].copy()
         # the implicit conjuncts of every UR5e task: no link on the table top,
         # no joint over its speed limit (the module docstring, "What satisfied means")
-        speed_margin = self.task.margin / SPEED_BAND * (1.0 - peak / JOINT_SPEED_LIMIT)
         info = {
             "ee_positions": res.ee_positions,
             "planned_ee_positions": res.planned,
@@ -470,7 +528,7 @@ class UR5eDMPEnv(DMPEnvBase):
             "joint_speed_max": peak,
             "joint_speed_violations": over,
             "joint_speed_limit": JOINT_SPEED_LIMIT,
-            "joint_speed_margin": float(speed_margin),
+            "joint_speed_margin": speed_margin,
             "self_clearance": itself,
             "self_contacts": int(np.count_nonzero(itself < 0.0)),
             "implicit_robustness": float(min(table.min(), itself.min(), speed_margin)),
@@ -555,8 +613,23 @@ class UR5eDMPEnv(DMPEnvBase):
                                                          moving=np.isin(np.arange(m.ngeom), self._bottle_geoms[bottle]))
         return found
 
-    def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any]) -> dict[str, Any]:
-        info = super()._score(planned, executed, extra)
+    def _score_batch(self, planned: list[np.ndarray],
+                     executed: list[tuple[np.ndarray, dict[str, Any]]]) -> list[dict[str, Any]]:
+        if self.fidelity != "plan" or not executed:
+            return super()._score_batch(planned, executed)
+        # the plan's paths have one length and no clearances: the formula of all at once
+        # (the robustness is row by row, so each equals its episode's alone)
+        Y = np.stack([e for e, _ in executed])
+        rho, rho_s = self.task.robustness(Y), self.task.robustness(Y, smooth=True)
+        return [self._score(p, e, x, robustness=(float(r), float(r_s)))
+                for p, (e, x), r, r_s in zip(planned, executed, rho, rho_s)]
+
+    def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any],
+               robustness: tuple[float, float] | None = None) -> dict[str, Any]:
+        info = super()._score(planned, executed, extra, robustness)
+        if self.fidelity == "plan":
+            info["solved"] = None  # nothing of the robot's geometry was measured (the module docstring)
+            return info
         # the task's success: the formula (with the table and the joint speeds), the
         # arm where the plan put it, no contact of any kind, and for the reagent
         # tasks the bottle in the rack with every other bottle still standing

@@ -1,9 +1,12 @@
-"""The UR5e's two fidelities, and what "satisfied" means on it (issues 18 and 19).
+"""The UR5e's three fidelities, and what "satisfied" means on it (issues 18 and 19).
 
 Oracles: the physics episode of the same theta (the kinematic fidelity must
 agree with it where the motion is feasible, and report what it reports where
-it is not); hand-made paths whose geometry is known (through the column, under
-the table top, faster than the joints allow).
+it is not); the kinematic episode (the plan fidelity measures the same path,
+so it can only be as robust or more where no primitive is inserted); the
+formula on the DMP path itself; hand-made paths whose geometry is known
+(through the column, under the table top, faster than the joints allow, out of
+reach).
 """
 
 from __future__ import annotations
@@ -114,7 +117,7 @@ def test_a_path_under_the_table_top_is_not_satisfied(tmp_path: Path, fidelity: s
     assert not dip["satisfied"] and dip["robustness"] <= dip["table_clearance"].min() + 1e-12
 
 
-@pytest.mark.parametrize("fidelity", ["physics", "kinematic"])
+@pytest.mark.parametrize("fidelity", ["physics", "kinematic", "plan"])
 def test_a_motion_over_the_joint_speed_limit_is_not_satisfied(tmp_path: Path, fidelity: str) -> None:
     slow, fast = _task_3d(tmp_path, 3.0), _task_3d(tmp_path, 0.3)
     out = {}
@@ -133,11 +136,76 @@ def test_a_motion_over_the_joint_speed_limit_is_not_satisfied(tmp_path: Path, fi
     assert fast.robustness(fast_info["planned_trajectory"]) > 0.0
     assert not fast_info["satisfied"]
     band = fast.margin / 0.1 * (1.0 - fast_info["joint_speed_max"] / JOINT_SPEED_LIMIT)
-    assert fast_info["implicit_robustness"] == pytest.approx(min(band, fast_info["table_clearance"].min()))
+    table = fast_info["table_clearance"].min() if fidelity != "plan" else np.inf  # the plan measures no table
+    assert fast_info["implicit_robustness"] == pytest.approx(min(band, table))
 
 
-def test_kinematic_batches_equal_their_episodes_alone(reagent) -> None:
-    env = reagent["kinematic"]
+@pytest.fixture(scope="module")
+def plan_reagent():
+    env = UR5eDMPEnv(task="ur5e-reagent", fidelity="plan")
+    yield env
+    env.close()
+
+
+def test_the_plan_episode_is_the_dmp_path_and_its_ik(plan_reagent) -> None:
+    env, task = plan_reagent, plan_reagent.task
+    env.reset(seed=0)
+    info = env.step(np.load(LEARNED))[-1]
+    assert info["fidelity"] == "plan" and info["solved"] is None and "clearances" not in info
+    assert np.array_equal(info["trajectory"], info["planned_trajectory"])
+    # the IK's joints put the flange on the lifted path (the closed form's FK against MuJoCo's, below)
+    flange = np.array([env.tracker.site_position(q) for q in info["joint_positions"]])
+    np.testing.assert_allclose(flange[:, :2], info["planned_trajectory"], atol=1e-9)
+    np.testing.assert_allclose(flange[:, 2], task.plane_height, atol=1e-9)
+    expected = min(task.robustness(info["planned_trajectory"]), info["joint_speed_margin"])
+    assert info["robustness"] == expected and info["satisfied"]
+
+
+def test_the_plan_episode_is_as_robust_as_the_kinematic_one_or_more() -> None:
+    """No primitive inserted (no objects): the same path, the obstacles measured on the point only."""
+    envs = {f: UR5eDMPEnv(task="ur5e-3d-column", fidelity=f) for f in ("plan", "kinematic")}
+    try:
+        task = envs["plan"].task
+        # down into A, then past the column O (centre x = 0.55, y = -0.12) at 4-15 cm from its axis, to G
+        thetas = np.array([_through(task, [task.start, [0.55, 0.12, 0.04], [0.55 + dx, -0.12, 0.15], task.goal])
+                           for dx in (-0.15, -0.11, -0.08, -0.06, -0.04, 0.04, 0.06, 0.08, 0.11, 0.15)])
+        infos = {}
+        for f, env in envs.items():
+            env.reset(seed=0)
+            infos[f] = env.step_batch(thetas)[1]
+    finally:
+        for env in envs.values():
+            env.close()
+    plan = np.array([i["robustness"] for i in infos["plan"]])
+    kin = np.array([i["robustness"] for i in infos["kinematic"]])
+    assert np.all(plan >= kin - 1e-9)
+    assert np.any(plan > kin + 1e-3)  # some samples bring the arm (not the tip) nearer the column
+
+
+def test_a_plan_episode_out_of_reach_follows_the_flange(tmp_path: Path) -> None:
+    task = _task_3d(tmp_path)
+    theta = _through(task, [task.start, [1.3, 0.0, 0.20], task.goal])  # 1.3 m out: past the UR5e's reach
+    envs = {f: UR5eDMPEnv(task=task, fidelity=f) for f in ("plan", "kinematic")}
+    try:
+        info = {}
+        for f, env in envs.items():
+            env.reset(seed=0)
+            info[f] = env.step(theta)[-1]
+    finally:
+        for env in envs.values():
+            env.close()
+    plan, kin = info["plan"], info["kinematic"]
+    assert plan["unreachable"] and plan["ik_failures"] == kin["ik_failures"] > 0
+    assert np.abs(plan["ee_positions"] - plan["planned_ee_positions"]).max() > 0.2
+    # the flange where the IK's best effort puts it: the kinematic episode's, by MuJoCo's kinematics
+    np.testing.assert_allclose(plan["ee_positions"], kin["ee_positions"], atol=1e-9)
+    assert plan["robustness"] == min(task.robustness(plan["trajectory"]), plan["joint_speed_margin"])
+    assert not plan["satisfied"]
+
+
+@pytest.mark.parametrize("fidelity", ["kinematic", "plan"])
+def test_batches_equal_their_episodes_alone(reagent, plan_reagent, fidelity: str) -> None:
+    env = reagent["kinematic"] if fidelity == "kinematic" else plan_reagent
     thetas = np.load(LEARNED) + np.random.default_rng(4).normal(0.0, 0.11, (6, env.n_params))
     alone = []
     for theta in thetas:
@@ -149,7 +217,7 @@ def test_kinematic_batches_equal_their_episodes_alone(reagent) -> None:
 
 
 def test_fidelity_is_checked() -> None:
-    with pytest.raises(ValueError, match="fidelity must be one of physics, kinematic"):
+    with pytest.raises(ValueError, match="fidelity must be one of physics, kinematic, plan"):
         UR5eDMPEnv(task="ur5e-reagent", fidelity="fast")
 
 
@@ -228,7 +296,7 @@ def test_a_trained_result_is_what_its_physics_episode_says(tmp_path: Path) -> No
     out = tmp_path / "run"
     code = main(["train", "ur5e-3d-column", "--out", str(out), "--quiet"])
     result = json.loads((out / "result.json").read_text())
-    assert result["restarts"][result["best_restart"]]["fidelity"]["training"] == "multi"
+    assert result["restarts"][result["best_restart"]]["fidelity"]["training"] == "plan"
     assert code == (0 if result["solved"] else 1)
     env = UR5eDMPEnv(task="ur5e-3d-column")
     try:
@@ -240,7 +308,7 @@ def test_a_trained_result_is_what_its_physics_episode_says(tmp_path: Path) -> No
     assert info["robustness"] == result["robustness"] and info["satisfied"] == result["satisfied"]
     assert info["solved"] == result["solved"]
     gap = result["restarts"][result["best_restart"]]["fidelity"]
-    assert gap["physics_robustness_of_kinematic_result"] == result["robustness"] or gap["physics_continued"]
+    assert gap["first_result"]["physics"] == result["robustness"] or gap["went_on"]
 
 
 def test_the_train_verdict_line_names_what_keeps_a_result_from_a_real_arm(tmp_path: Path, capsys) -> None:
@@ -261,36 +329,42 @@ def test_the_train_verdict_line_names_what_keeps_a_result_from_a_real_arm(tmp_pa
     assert "in the table at" in line and "tracking error" in line
 
 
-def test_where_the_fidelities_disagree_the_restart_goes_on_in_physics(tmp_path: Path, monkeypatch) -> None:
-    """The disagreement rule, forced: the kinematic judge says satisfied, the physics judge refuses the first
-    result, so the restart goes on from it on physics episodes, checkpointed, its figures added."""
+@pytest.mark.parametrize("first, went_on", [("kinematic", ["physics"]), ("plan", ["kinematic", "physics"])])
+def test_where_the_fidelities_disagree_the_restart_goes_on_in_the_next(tmp_path: Path, monkeypatch, first: str,
+                                                                       went_on: list[str]) -> None:
+    """The disagreement rule, forced: every cheaper judge says satisfied, the physics refuses every result but
+    that of a physics phase, so the restart goes on from each result in the next fidelity (plan, kinematic,
+    physics), each phase checkpointed, its figures added."""
     import pibb_tl.training._train as training
 
-    calls = {"physics": 0, "kinematic": 0}
+    calls = {"physics": 0, "kinematic": 0, "plan": 0}
 
     class Disagreeing(training.Evaluator):
         def __call__(self, theta):
             info = super().__call__(theta)
             fidelity = self.kwargs.get("fidelity")
             calls[fidelity] += 1
-            if fidelity == "kinematic":
+            if fidelity != "physics":
                 return {**info, "satisfied": True}
-            if calls["physics"] == 1:  # the physics judgement of the kinematic result
+            if calls["physics"] <= len(went_on):  # the physics judgement of a cheaper fidelity's result
                 return {**info, "satisfied": False, "solved": False}
             return info
 
     monkeypatch.setattr(training, "Evaluator", Disagreeing)
     out = tmp_path / "run"
-    result = training.train("ur5e-3d-column", out_dir=out, progress=False, restarts=1, extra_restarts=0,
-                            max_updates=2, patience=2, branch_routes=False)
+    kwargs = dict(out_dir=out, progress=False, restarts=1, extra_restarts=0, max_updates=2, patience=2,
+                  branch_routes=False, fidelity=first)
+    result = training.train("ur5e-3d-column", **kwargs)
     summary = result.restarts[0]
-    assert calls == {"physics": 2, "kinematic": 1}
-    assert summary.fidelity["physics_continued"] is True
-    assert (out / "checkpoints" / "restart-0-physics.npz").is_file()
-    assert summary.updates == 4 and summary.rollouts == 4 * 21
-    # started again, the finished run trains nothing and ends where it ended, the physics phase included
-    calls.update(physics=0, kinematic=0)
-    again = training.train("ur5e-3d-column", out_dir=out, progress=False, restarts=1, extra_restarts=0,
-                           max_updates=2, patience=2, branch_routes=False)
-    assert np.array_equal(again.theta, result.theta) and again.restarts[0].updates == 4
+    phases = len(went_on) + 1
+    assert calls == {"physics": phases, **{f: 1 for f in ("plan", "kinematic")[-len(went_on):]},
+                     **{f: 0 for f in ("plan", "kinematic")[:2 - len(went_on)]}}
+    assert summary.fidelity["training"] == first and summary.fidelity["went_on"] == went_on
+    for fidelity in went_on:
+        assert (out / "checkpoints" / f"restart-0-{fidelity}.npz").is_file()
+    assert summary.updates == 2 * phases and summary.rollouts == 2 * phases * 21
+    # started again, the finished run trains nothing and ends where it ended, every phase included
+    calls.update(physics=0, kinematic=0, plan=0)
+    again = training.train("ur5e-3d-column", **kwargs)
+    assert np.array_equal(again.theta, result.theta) and again.restarts[0].updates == 2 * phases
     assert again.wall_time_s == result.wall_time_s

@@ -128,9 +128,11 @@ def _add_train(sub) -> None:
                        help="run every restart of a route even once one has satisfied the formula, and keep the "
                        "most robust (default: the rest are skipped)")
     train.add_argument("--max-updates", type=_integer(0), default=None, help="update budget per restart")
-    train.add_argument("--fidelity", choices=("multi", "physics"), default=None,
-                       help="UR5e episodes: multi (reliable default): updates on kinematic episodes, the physics "
-                       "judges each result; physics: every episode simulated (the paper's method)")
+    train.add_argument("--fidelity", choices=("plan", "kinematic", "physics"), default=None,
+                       help="UR5e episodes the updates begin in: plan (reliable default): the DMP path and its IK, "
+                       "the physics judges each result and the kinematic episodes, then the physics, go on where "
+                       "they disagree; kinematic: begin with kinematic episodes; physics: every episode simulated "
+                       "(the paper's method)")
     train.add_argument("--max-rollouts", type=_integer(0), default=None, help="rollout budget per restart")
     train.add_argument("--workers", type=_integer(0), default=0, help="environment worker processes (UR5e tasks)")
     train.add_argument("--quiet", action="store_true", help="no progress bars")

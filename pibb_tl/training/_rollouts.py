@@ -165,7 +165,7 @@ class _KinematicCost:
 
 
 #: The UR5e episode fidelities a cost or an evaluation can ask for (:mod:`pibb_tl.envs.ur5e_dmp`).
-FIDELITIES = ("physics", "kinematic")
+FIDELITIES = ("physics", "kinematic", "plan")
 
 
 def _fidelity_kwargs(task: Task, fidelity: str) -> dict[str, Any]:
@@ -186,7 +186,7 @@ def make_cost_function(task: Task, *, backend: str = "auto", workers: int = 0, s
         environment for the UR5e.
     workers : int
         Environment copies for the ``env`` backend (0 or 1: one, in process).
-    fidelity : {"physics", "kinematic"}
+    fidelity : {"physics", "kinematic", "plan"}
         The UR5e's episodes (:mod:`pibb_tl.envs.ur5e_dmp`); other robots have one.
     episodes : Episodes, optional
         The training's environments: the ``env`` backend in process steps
@@ -216,7 +216,7 @@ class Evaluator:
     task : Task
     backend : {"auto", "kinematic", "env"}
         As :func:`make_cost_function`.
-    fidelity : {"physics", "kinematic"}
+    fidelity : {"physics", "kinematic", "plan"}
         The UR5e's episodes.
     episodes : Episodes, optional
         The training's environments, of this task: the one of ``fidelity`` is

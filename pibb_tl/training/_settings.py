@@ -87,12 +87,14 @@ class TrainSettings:
     #: not its final mean: PI^BB's mean is not monotone, and a restart that
     #: stops on a plateau may have wandered off its best satisfying path.
     keep_best: bool = True
-    #: How the UR5e's episodes are simulated: "multi" (the reliable default) runs
-    #: the updates on kinematic episodes and lets the physics judge each
-    #: restart's result, going on in physics where the two disagree
-    #: (:func:`pibb_tl.training.train`); "physics": every episode in physics
-    #: (the paper's method). Other robots have one fidelity.
-    fidelity: str = "multi"
+    #: The fidelity a UR5e restart's updates begin in (:data:`TRAIN_FIDELITIES`):
+    #: "plan" (the reliable default) runs them on the DMP path and its IK, lets
+    #: the physics judge the result and goes on in the kinematic fidelity, then in
+    #: physics, where they disagree; "kinematic" begins there (the two-fidelity
+    #: rule before the plan fidelity); "physics": every episode in physics (the
+    #: paper's method). Other robots have one fidelity (docs/training.md,
+    #: "Three fidelities").
+    fidelity: str = "plan"
     #: The smoothing of a restart's last updates, as a factor on ``k1`` and
     #: ``k2`` (:data:`DEFAULT_TIGHTENING` for the reliable method); ``None``
     #: or 0: no such refinement (the paper's method).
@@ -167,7 +169,7 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
             raise ValueError(f"unknown training setting {key!r}")
         if value is not None:
             values[key] = value
-    if values.get("fidelity", "multi") not in TRAIN_FIDELITIES:
+    if values.get("fidelity", "plan") not in TRAIN_FIDELITIES:
         raise ValueError(f"fidelity must be one of {', '.join(TRAIN_FIDELITIES)}, got {values['fidelity']!r}")
     if values["cost_mode"] == "satisfy" and overrides.get("patience") is None:
         # Cost 0 is reachable and final in satisfy mode: stop there, not on a plateau.
@@ -178,7 +180,7 @@ def settings_for(task: Task, method: str = "reliable", **overrides: Any) -> Trai
 
 
 #: The fidelities a training can run its UR5e episodes in (:attr:`TrainSettings.fidelity`).
-TRAIN_FIDELITIES = ("multi", "physics")
+TRAIN_FIDELITIES = ("plan", "kinematic", "physics")
 
 #: The paper's cost exactly (SPEC section 5): no margin, no path or goal term.
 PAPER_COST = {"cost.mode": "satisfy", "cost.path_length": 0.0, "cost.goal": 0.0}

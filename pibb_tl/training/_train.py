@@ -10,9 +10,9 @@ restart satisfies the formula, the restarts left on its route and on the less
 preferred ones are skipped (``all_restarts=True`` runs them and keeps the most
 robust). A restart stops converged, on its budget, or on the plateau rule
 (:func:`plateau_rule`). On the UR5e a restart's updates run on the kinematic
-fidelity and a physics episode judges its result, the restart going on in
-physics where the two disagree (``TrainSettings.fidelity``, docs/training.md,
-"Two fidelities").
+plan fidelity (the DMP path and its IK) and a physics episode judges its
+result, the restart going on in the kinematic fidelity, then in physics, where
+they disagree (``TrainSettings.fidelity``, docs/training.md, "Three fidelities").
 
 The cost functions and the evaluation of a result are in ``_rollouts``; the
 result, the output folder, the run's identity and the files in ``_results``.
@@ -36,7 +36,7 @@ from pibb_tl.training._results import (
     start_afresh,
 )
 from pibb_tl.training._rollouts import (
-    CostFunction, Episodes, Evaluator, first_satisfied_update, make_cost_function, regions_visited,
+    FIDELITIES, CostFunction, Episodes, Evaluator, first_satisfied_update, make_cost_function, regions_visited,
 )
 from pibb_tl.task import Task, detour_theta, load_task
 from pibb_tl.training._settings import TrainSettings, method_task, settings_for
@@ -126,7 +126,7 @@ def train(
     branches = routes(task.formula) if settings.branch_routes else [Route(task.formula, ())]
     # one environment per fidelity for the whole run: every route's cost and every restart's judge step it
     episodes = Episodes(task)
-    judges = {f: Evaluator(task, backend=backend, fidelity=f, episodes=episodes) for f in ("physics", "kinematic")}
+    judges = {f: Evaluator(task, backend=backend, fidelity=f, episodes=episodes) for f in FIDELITIES}
     cost_fns: dict[Hashable, dict[str, _LazyCost]] = {}
 
     def costs_of(b: Hashable, trained: Task) -> dict[str, _LazyCost]:
@@ -134,7 +134,7 @@ def train(
         if b not in cost_fns:
             cost_fns[b] = {f: _LazyCost(trained, backend=backend, workers=workers, seed=seed, fidelity=f,
                                         episodes=episodes)
-                           for f in ("kinematic", "physics")}
+                           for f in FIDELITIES}
         return cost_fns[b]
 
     try:
@@ -307,9 +307,14 @@ def plateau_rule(
     return stop
 
 
-def _multi_fidelity(task: Task, settings: TrainSettings, backend: str) -> bool:
-    """Whether a restart trains on kinematic episodes and lets the physics judge (the UR5e under ``multi``)."""
-    return settings.fidelity == "multi" and task.robot_spec.simulated and backend in ("auto", "env")
+def _first_fidelity(task: Task, settings: TrainSettings, backend: str) -> str:
+    """The fidelity a restart's updates begin in: ``settings.fidelity`` for the UR5e's environment, else physics."""
+    return settings.fidelity if task.robot_spec.simulated and backend in ("auto", "env") else "physics"
+
+
+#: Where a phase's result satisfies its own fidelity and the physics does not solve it, the restart goes
+#: on in the next fidelity: its checkpoint suffix and the offset of its seed from the restart's.
+_GOES_ON = {"plan": ("kinematic", "-kinematic", 3), "kinematic": ("physics", "-physics", 1)}
 
 
 def _run_restart(
@@ -330,52 +335,58 @@ def _run_restart(
 ) -> RestartSummary:
     """One PI^BB run on ``trained``'s cost (``task`` steered to one route), judged by ``task`` in physics.
 
-    ``cost_fns`` holds the cost of each fidelity (``"kinematic"``,
+    ``cost_fns`` holds the cost of each fidelity (``"plan"``, ``"kinematic"``,
     ``"physics"``), ``judges`` an :class:`~pibb_tl.training.Evaluator` of
-    ``task`` of each. Under the multi-fidelity rule (:func:`_multi_fidelity`)
-    the updates run on kinematic episodes; the physics judges the result.
-    Where the kinematic episode says satisfied and the physics does not, the
-    restart goes on from that result on physics episodes, with the budget
-    left (at least ``patience`` updates), and the physics judges again
-    (docs/training.md, "Two fidelities"). ``identity`` names the restart of
-    the run in its checkpoints, which a resume compares (:mod:`pibb_tl.optim`).
+    ``task`` of each. The updates begin in the first fidelity
+    (:func:`_first_fidelity`); the physics judges the result. Where the
+    result satisfies its own fidelity and the physics does not solve it, the
+    restart goes on from that result in the next fidelity (plan, kinematic,
+    physics: :data:`_GOES_ON`), with the budget left (at least ``patience``
+    updates), and the physics judges again (docs/training.md, "Three
+    fidelities"). ``identity`` names the restart of the run in its
+    checkpoints, which a resume compares (:mod:`pibb_tl.optim`).
     ``theta_init`` is where the restart begins (default ``task.theta_init``).
     A solved result is refined with ``tight_costs()`` (:func:`_refine`).
     """
-    multi = _multi_fidelity(task, settings, backend)
+    first = _first_fidelity(task, settings, backend)
     start = task.theta_init if theta_init is None else theta_init
-    fidelity = "kinematic" if multi else "physics"
-    phases = [_Phase(fidelity, start, seed, "", settings.max_updates, f" ({fidelity})" if multi else "",
-                     settings.pibb, settings.converge_updates, trained)]
+    label = "" if first == "physics" else f" ({first})"
+    phases = [_Phase(first, start, seed, "", settings.max_updates, label, settings.pibb, settings.converge_updates,
+                     trained)]
     done: list = []
+    went_on: list[str] = []  # the fidelities the restart went on in
     while phases:
         phase = phases.pop(0)
         done.append(_run_phase(phase, task, settings, cost_fns[phase.fidelity], judges, index, restarts,
                                checkpoint_dir, progress, identity))
         _, result, theta, final, judged = done[-1]
-        if phase.fidelity == "kinematic" and judged["satisfied"] and not _solved(final):
-            # the fidelities disagree: the physics goes on from the kinematic result
-            left = max(settings.max_updates - result.updates, settings.patience or 1)
-            phases.append(_Phase("physics", np.asarray(theta), seed + 1, "-physics", left, " (physics)",
+        # the budget left, at least patience updates (a budget of 0 asks for no update at all)
+        left = max(settings.max_updates - sum(r.updates for _, r, *_ in done),
+                   min(settings.patience or 1, settings.max_updates))
+        if phase.fidelity in _GOES_ON and judged["satisfied"] and not _solved(final) and left > 0:
+            # the fidelities disagree: the next one goes on from this result
+            fidelity, suffix, offset = _GOES_ON[phase.fidelity]
+            went_on.append(fidelity)
+            phases.append(_Phase(fidelity, np.asarray(theta), seed + offset, suffix, left, f" ({fidelity})",
                                  settings.pibb, settings.converge_updates, trained))
-    continued = len(done) > 1  # the physics went on from the kinematic result
     chosen = len(done) - 1
     if settings.tightening and tight_costs is not None and _solved(done[-1][3]):
+        # in the cheapest fidelity that went as far as the physics' judgement of this result
+        fidelity = next((f for f, *_ in reversed(done) if f != "physics"), "physics")
         done.append(_refine(task, settings, tight_costs(), judges, seed, index, restarts, checkpoint_dir,
-                            progress, multi, identity, np.asarray(done[-1][2])))
+                            progress, fidelity, identity, np.asarray(done[-1][2])))
         if _solved(done[-1][3]) and done[-1][3]["robustness"] > done[chosen][3]["robustness"]:
             chosen = len(done) - 1  # else the refinement did not help: the result before it stays the result
-    return _summary(task, seed, done, chosen, multi, continued)
+    return _summary(task, seed, done, chosen, first, went_on)
 
 
-def _summary(task: Task, seed: int, done: list[tuple], chosen: int, multi: bool, continued: bool) -> RestartSummary:
+def _summary(task: Task, seed: int, done: list[tuple], chosen: int, first: str, went_on: list[str]) -> RestartSummary:
     """A restart's record from its phases ``done`` (in the order they ran), the result that of ``chosen``.
 
     The updates, rollouts and wall time are those of all phases, and so is
     the learning curve (each phase's mean costs after the last's).
     """
     fidelity, result, theta, final, _ = done[chosen]
-    first_kin = done[0][4]
     means = [m for _, r, *_ in done for m in r.history.mean]
     return RestartSummary(
         seed=seed, theta=np.asarray(theta), cost=float(final["cost"]),
@@ -390,10 +401,9 @@ def _summary(task: Task, seed: int, done: list[tuple], chosen: int, multi: bool,
         stop_reason=result.stop_reason,
         tracking={k: final[k] for k in TRACKING_KEYS if k in final},
         last_sample_costs=np.asarray(result.history.sample_costs[-1]) if len(result.history) else None,
-        fidelity={"training": "multi" if multi else "physics",
-                  "physics_continued": continued,
-                  "kinematic_robustness": float(first_kin["robustness"]) if multi else None,
-                  "physics_robustness_of_kinematic_result": float(done[0][3]["robustness"]) if multi else None},
+        fidelity={"training": first, "went_on": went_on,
+                  "first_result": {done[0][0]: float(done[0][4]["robustness"]),
+                                   "physics": float(done[0][3]["robustness"])}},
     )
 
 
@@ -448,23 +458,22 @@ def _run_phase(phase: _Phase, task: Task, settings: TrainSettings, cost_fn: Cost
     )
     theta = result.best_theta if settings.keep_best and result.best_theta is not None else result.theta
     final = judges["physics"](theta)
-    return phase.fidelity, result, theta, final, judges["kinematic"](theta) if phase.fidelity == "kinematic" else final
+    return phase.fidelity, result, theta, final, final if phase.fidelity == "physics" else judges[phase.fidelity](theta)
 
 
 def _refine(task: Task, settings: TrainSettings, cost_fns: dict[str, CostFunction], judges: dict[str, Evaluator],
-            seed: int, index: int, restarts: int, checkpoint_dir: Path | None, progress: bool, multi: bool,
+            seed: int, index: int, restarts: int, checkpoint_dir: Path | None, progress: bool, fidelity: str,
             identity: str | None, theta: np.ndarray) -> tuple:
     """The last updates of a solved restart, on tight smoothing (:data:`DEFAULT_TIGHTENING`).
 
     ``patience`` updates from ``theta`` at the exploration floor
     (``lambda_init = lambda_min``: the restart has found its region), on the
     cost of the restart's task with ``k1``, ``k2`` tightened (``cost_fns``),
-    in the fidelity the restart trained in; checkpointed as
+    in ``fidelity``; checkpointed as
     ``restart-K-tight.npz``. Returns the phase as :func:`_run_phase` does; the
     caller keeps its result only where the physics judges it solved and more
     robust.
     """
-    fidelity = "kinematic" if multi else "physics"
     config = dataclasses.replace(settings.pibb, lambda_init=settings.pibb.lambda_min)
     phase = _Phase(fidelity, theta, seed + 2, "-tight", settings.patience or 1, " (tight smoothing)", config, 1, None)
     return _run_phase(phase, task, settings, cost_fns[fidelity], judges, index, restarts, checkpoint_dir, progress,
