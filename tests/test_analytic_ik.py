@@ -32,7 +32,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from pibb_tl.envs.arm import MODEL_DH, UR5E_DH, AnalyticIK, dh_from_model, forward, solutions
+from pibb_tl.envs.arm import (
+    MODEL_DH, START_CLEARANCE, UR5E_DH, AnalyticIK, dh_from_model, forward, joint_origins, solutions,
+)
 from pibb_tl.envs.arm._analytic_ik import _positions
 from pibb_tl.envs.scene import build_model
 from pibb_tl.envs.arm import ARM_JOINTS, DOWN, CartesianTracker
@@ -90,6 +92,54 @@ def test_forward_kinematics_agrees_with_mujoco(model, tracker, ik) -> None:
     assert np.abs(R2 - R).max() < 1e-12 and np.abs(p2 - p).max() < 1e-12
     assert np.abs(_positions(Q, ik.dh) - p).max() < 1e-12
     assert np.abs(forward(Q)[1] - p).max() < 1e-12  # MODEL_DH is the model
+
+
+def test_the_joint_origins_lie_on_mujocos_joint_axes(model, tracker) -> None:
+    """DH origin i lies on joint i + 1's axis (MuJoCo's anchor and direction); origin 6 is the flange."""
+    Q = np.random.default_rng(8).uniform(-2 * np.pi, 2 * np.pi, (50, 6))
+    O = joint_origins(Q)
+    d = mujoco.MjData(model)
+    for q, origins in zip(Q, O):
+        d.qpos[:] = model.qpos0
+        d.qpos[tracker.qadr] = q
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        for i, j in enumerate(tracker.joint_ids[1:]):  # origins 1..5 on the axes of joints 2..6
+            off = origins[i] - d.xanchor[j]
+            assert np.linalg.norm(off - np.dot(off, d.xaxis[j]) * d.xaxis[j]) < 1e-9
+        np.testing.assert_allclose(origins[5], d.site_xpos[tracker.site_id], atol=1e-12)
+
+
+def test_a_start_the_nearest_solution_reaches_into_the_table_from_gets_the_arm_above_it(ik) -> None:
+    """(0.30, -0.40, 0.25): the solution nearest home reaches down with the upper arm, its elbow under the table
+    top; the first posture is the nearest with the elbow and the wrists clear above it."""
+    start = np.array([0.30, -0.40, 0.25])
+    S, V = ik.solutions(ik.orientation, start, q6_ref=ik.q_home[5])
+    nearest, _ = _nearest(ik, S, V, ik.q_home)
+    # the old rule's posture: the elbow's axis 5 mm above the table top, so the upper arm (about 6 cm
+    # across its axis) is in it (every step of its physics episode touched the table)
+    assert joint_origins(nearest)[1, 2] < 0.01
+    q = ik.plan(np.stack([start, start + [0.0, 0.01, 0.0]])).joint_positions[0]
+    assert joint_origins(q)[1:5, 2].min() >= START_CLEARANCE
+    np.testing.assert_allclose(ik.forward(q)[1], start, atol=POSE_TOL)
+
+
+def test_a_task_starting_there_runs_clear_of_the_table(tmp_path: Path) -> None:
+    from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
+    from pibb_tl.task import load_task
+
+    path = tmp_path / "low-start.toml"
+    path.write_text('name = "low-start"\ndimension = 3\nrobot = "ur5e"\nstart = [0.30, -0.40, 0.25]\n'
+                    'goal = [0.45, 0.25, 0.20]\nduration = 3.0\ndt = 0.02\nformula = "F G"\n\n'
+                    '[regions.G]\nshape = "sphere"\ncenter = [0.45, 0.25, 0.20]\nradius = 0.05\n')
+    task = load_task(path)
+    env = UR5eDMPEnv(task=task)
+    try:
+        env.reset(seed=0)
+        info = env.step(np.zeros(task.dmp.n_params))[-1]
+    finally:
+        env.close()
+    assert info["table_contacts"] == 0 and info["solved"]
 
 
 # ------------------------------------------------------------------------ solutions
@@ -171,28 +221,38 @@ def test_wrist_singularity_takes_the_reference_q6(ik) -> None:
 # ------------------------------------------------------------------------- planning
 def reference_plan(ik: AnalyticIK, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """plan_batch's rule, point by point: (joints (T, 6), found (T,))."""
-    lo, hi = ik.q_low, ik.q_high
     prev = ik.q_home.copy()
     Q, found = [], []
-    for pt in points:
+    for t, pt in enumerate(points):
         S, V = ik.solutions(ik.orientation, pt, q6_ref=prev[5])
-        best, best_d, reps = None, np.inf, []
-        for s, ok in zip(S, V):
-            rep = np.empty(6)
-            for j in range(6):  # the in-range multiple of 2 pi nearest to the previous value
-                cands = [s[j] + 2 * np.pi * m for m in range(-4, 5)]
-                cands = [c for c in cands if lo[j] <= c <= hi[j]]
-                rep[j] = min(cands, key=lambda c: abs(c - prev[j])) if cands else np.nan
-            nearest = prev + wrap(s - prev)
-            reps.append(np.clip(np.where(np.isnan(rep), nearest, rep), lo, hi))
-            if ok and not np.isnan(rep).any() and np.sum((rep - prev) ** 2) < best_d:
-                best, best_d = rep, np.sum((rep - prev) ** 2)
-        if best is None:  # the best effort: the nearest once clipped
-            best = min(reps, key=lambda r: np.sum((r - prev) ** 2))
+        best, best_d = _nearest(ik, S, V & (joint_origins(S, ik.dh)[:, 1:5, 2].min(axis=-1) >= START_CLEARANCE)
+                                if t == 0 else V, prev)
+        if t == 0 and best_d == np.inf:  # no first posture with the arm clear of the table: any
+            best, best_d = _nearest(ik, S, V, prev)
         Q.append(best)
         found.append(best_d < np.inf)
         prev = best
     return np.array(Q), np.array(found)
+
+
+def _nearest(ik: AnalyticIK, S: np.ndarray, V: np.ndarray, prev: np.ndarray) -> tuple[np.ndarray, float]:
+    """The rule's step: the valid in-range solution nearest ``prev`` and its squared distance, else the best effort
+    and inf."""
+    lo, hi = ik.q_low, ik.q_high
+    best, best_d, reps = None, np.inf, []
+    for s, ok in zip(S, V):
+        rep = np.empty(6)
+        for j in range(6):  # the in-range multiple of 2 pi nearest to the previous value
+            cands = [s[j] + 2 * np.pi * m for m in range(-4, 5)]
+            cands = [c for c in cands if lo[j] <= c <= hi[j]]
+            rep[j] = min(cands, key=lambda c: abs(c - prev[j])) if cands else np.nan
+        nearest = prev + wrap(s - prev)
+        reps.append(np.clip(np.where(np.isnan(rep), nearest, rep), lo, hi))
+        if ok and not np.isnan(rep).any() and np.sum((rep - prev) ** 2) < best_d:
+            best, best_d = rep, np.sum((rep - prev) ** 2)
+    if best is None:  # the best effort: the nearest once clipped
+        best = min(reps, key=lambda r: np.sum((r - prev) ** 2))
+    return best, best_d
 
 
 def check_plan(ik, plan, points, Q_ref, found_ref) -> None:
@@ -236,7 +296,7 @@ def test_plan_winds_into_a_joint_limit(ik) -> None:
     # 1.6 turns round the base: the pan (and wrist 3, which keeps the tool's heading) pass 2 pi
     P = circle_round_the_base(1.6, 400)
     Q_ref, found = reference_plan(ik, P)
-    assert np.ptp(Q_ref[:, 0]) > 2 * np.pi * 0.9  # it did wind up
+    assert np.abs(Q_ref[:, 0]).max() > ik.q_high[0] - 0.1  # it did wind up to the pan's limit (2 pi)
     plan = ik.plan(P)
     check_plan(ik, plan, P, Q_ref, found)
     assert plan.failures == 0

@@ -1,4 +1,4 @@
-"""Same inputs, same bits: UR5e episodes in any batch, any order, any process (issue 19).
+"""Same inputs, same bits: UR5e episodes in any batch, any order, any process, in each fidelity (issue 19).
 
 The oracle is the episode run alone, in a fresh environment. Before the fix a
 batch of samples drawn round a learned reagent result (episodes that grasp,
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import pibb_tl.envs  # noqa: F401 - registers the environments
-from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
+from pibb_tl.envs.ur5e_dmp import FIDELITIES, UR5eDMPEnv
 
 LEARNED = Path(__file__).parent / "data" / "ur5e-reagent-learned-theta.npy"
 TASK = "ur5e-reagent"
@@ -35,8 +35,8 @@ def _samples(n: int, seed: int) -> np.ndarray:
 def _digest(rewards: np.ndarray, infos: list[dict]) -> str:
     h = hashlib.sha256(np.ascontiguousarray(rewards).tobytes())
     for info in infos:
-        for key in ("trajectory", "joint_positions", "tracking_errors"):
-            h.update(np.ascontiguousarray(info[key]).tobytes())
+        for key in ("trajectory", "joint_positions", "tracking_errors"):  # the plan tracks nothing
+            h.update(np.ascontiguousarray(info.get(key, np.empty(0))).tobytes())
     return h.hexdigest()
 
 
@@ -47,7 +47,15 @@ def env() -> UR5eDMPEnv:
     e.close()
 
 
-def test_a_batch_equals_its_episodes_alone_in_any_composition(env: UR5eDMPEnv) -> None:
+@pytest.fixture(scope="module", params=FIDELITIES)
+def any_env(request) -> UR5eDMPEnv:
+    e = UR5eDMPEnv(task=TASK, fidelity=request.param)
+    yield e
+    e.close()
+
+
+def test_a_batch_equals_its_episodes_alone_in_any_composition(any_env: UR5eDMPEnv) -> None:
+    env = any_env
     thetas = _samples(10, 0)
     alone = []
     for theta in thetas:
@@ -83,14 +91,15 @@ _CHILD = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     from test_determinism import _digest, _samples
     from pibb_tl.envs.ur5e_dmp import UR5eDMPEnv
-    env = UR5eDMPEnv(task={task!r})
+    env = UR5eDMPEnv(task={task!r}, fidelity={fidelity!r})
     env.reset(seed=0)
     print(_digest(*env.step_batch(_samples(8, 3))))
 """)
 
 
-def test_two_processes_at_the_same_time_give_the_same_bits(env: UR5eDMPEnv) -> None:
-    code = _CHILD.format(tests=str(Path(__file__).parent), task=TASK)
+def test_two_processes_at_the_same_time_give_the_same_bits(any_env: UR5eDMPEnv) -> None:
+    env = any_env
+    code = _CHILD.format(tests=str(Path(__file__).parent), task=TASK, fidelity=env.fidelity)
     envvars = {**os.environ, "MUJOCO_GL": "egl"}
     procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, env=envvars) for _ in range(2)]

@@ -7,7 +7,8 @@ order (``_tracker``). The reach checked when a task loads is the robot registry'
 from __future__ import annotations
 
 from ._analytic_ik import (
-    AnalyticIK, COS_TOL, DHParameters, MODEL_DH, SINGULAR_TOL, UR5E_DH, dh_from_model, forward, solutions,
+    AnalyticIK, COS_TOL, DHParameters, MODEL_DH, SINGULAR_TOL, START_CLEARANCE, UR5E_DH, dh_from_model, forward,
+    joint_origins, solutions,
 )
 from ._clearance import ArmObstacles, SelfClearance
 from ._ik import ArmIK, IKPlan, IK_STRIDE
@@ -33,6 +34,7 @@ __all__ = [
     "Kinematics",
     "MODEL_DH",
     "SINGULAR_TOL",
+    "START_CLEARANCE",
     "SelfClearance",
     "SiteChain",
     "SitePose",
@@ -41,6 +43,7 @@ __all__ = [
     "dh_from_model",
     "dls_step",
     "forward",
+    "joint_origins",
     "mat_to_quat",
     "quat_to_mat",
     "rotation_error",

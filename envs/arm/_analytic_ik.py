@@ -175,6 +175,20 @@ def forward(q: np.ndarray, dh: DHParameters = MODEL_DH) -> tuple[np.ndarray, np.
     return Rb @ F[..., 6, :, :], p0 @ Rb.T + np.asarray(dh.base_position, dtype=float)
 
 
+def joint_origins(q: np.ndarray, dh: DHParameters = MODEL_DH) -> np.ndarray:
+    """World positions (..., 6, 3) (m) of DH frames 1..6 at joints ``q`` (..., 6): shoulder, elbow, the three
+    wrists, the flange (``o_i = o_{i-1} + d_i z_{i-1} + a_i x_i``, :func:`_unit_offsets`' terms summed in order)."""
+    steps = _unit_offsets(_frames(q)) * dh.lengths  # (..., 3, 6): each length's displacement
+    Rb = np.asarray(dh.base_rotation, dtype=float)
+    return np.cumsum(steps, axis=-1).swapaxes(-1, -2) @ Rb.T + np.asarray(dh.base_position, dtype=float)
+
+
+#: A path's first posture keeps the elbow and the wrists (DH origins 2-5) at least this high above
+#: z = 0, the table top of the project's scenes (m), wherever a solution in the joint ranges does:
+#: the solution nearest the home pose can reach down with the upper arm (a start in the table).
+START_CLEARANCE = 0.1
+
+
 def _wrap_inplace(a: np.ndarray) -> np.ndarray:
     """Angles ``a`` wrapped to [-pi, pi) in place (``a - 2 pi floor((a + pi) / 2 pi)``; faster than ``%``).
 
@@ -514,7 +528,13 @@ class AnalyticIK:
         """
         M, T = P.shape[:2]
         cand, valid, singular = _solve(self.orientation, P, self.dh, self.q_home[5])
-        k, Q[:, 0], found[:, 0] = self._step(cand[:, 0], valid[:, 0], np.broadcast_to(self.q_home, (M, 6)))
+        home = np.broadcast_to(self.q_home, (M, 6))
+        # the first posture: the nearest to home with the elbow and wrists clear of the table, else the nearest
+        high = joint_origins(cand[:, 0], self.dh)[..., 1:5, 2].min(axis=-1) >= START_CLEARANCE
+        k, Q[:, 0], found[:, 0] = self._step(cand[:, 0], valid[:, 0] & high, home)
+        if not found[:, 0].all():
+            low = np.flatnonzero(~found[:, 0])
+            k[low], Q[low, 0], found[low, 0] = self._step(cand[low, 0], valid[low, 0], home[low])
         # exact[m]: Q[m, start[m]] is solution k[m] up to 2 pi multiples (the fast check may go on from it)
         exact = found[:, 0].copy()
         start = np.zeros(M, dtype=int)  # each path is settled up to and including point `start`
@@ -552,7 +572,9 @@ class AnalyticIK:
         (:func:`solutions`, the orientation held at :attr:`orientation`).
         Then, along each path:
 
-        1. the first point takes the valid solution nearest to :attr:`q_home`;
+        1. the first point takes the valid solution nearest to :attr:`q_home`
+           among those whose elbow and wrists stand :data:`START_CLEARANCE`
+           above the table top (z = 0), or among all where none does;
         2. every following point the valid solution nearest to the previous
            point's joints,
 

@@ -108,7 +108,8 @@ class _EnvCost:
         import gymnasium as gym
 
         self.task = task
-        self.vector = workers > 1
+        # the plan fidelity's episodes cost less than a worker's round trip: always in process
+        self.vector = workers > 1 and fidelity != "plan"
         # the shared environment of the training (in process only: the vector env's copies are its own)
         self.shared = episodes is not None and not self.vector
         kwargs = _fidelity_kwargs(task, fidelity)
