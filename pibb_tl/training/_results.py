@@ -223,9 +223,10 @@ class RestartSummary(RunFigures):
     stop_reason: str = ""
     tracking: dict[str, Any] = dataclasses.field(default_factory=dict)
     last_sample_costs: np.ndarray | None = None
-    #: How the restart was trained and the kinematic-versus-physics gap of its
-    #: first result (``training``, ``physics_continued``, ``kinematic_robustness``,
-    #: ``physics_robustness_of_kinematic_result``).
+    #: How the restart was trained and the gap of its first result: ``training``
+    #: (the fidelity its updates began in), ``went_on`` (the fidelities it went on
+    #: in), ``first_result`` (that fidelity's robustness of its first result and
+    #: the physics', m).
     fidelity: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
