@@ -386,8 +386,23 @@ class DMPEnvBase(gym.Env[np.ndarray, np.ndarray]):
 
     def _score_batch(self, planned: list[np.ndarray],
                      executed: list[tuple[np.ndarray, dict[str, Any]]]) -> list[dict[str, Any]]:
-        """The ``info`` of each episode of a batch (:meth:`_score`); a subclass may score them together."""
-        return [self._score(p, e, x) for p, (e, x) in zip(planned, executed)]
+        """The ``info`` of each episode of a batch (:meth:`_score`).
+
+        Episodes of one length with clearances of the same obstacles (the
+        UR5e's, every fidelity) get their robustness in one evaluation of the
+        formula: it is computed row by row, so each equals its episode's alone
+        (``tests/test_determinism.py``), for the price of one.
+        """
+        shapes = {e.shape for e, _ in executed}
+        names = {tuple(sorted(x.get("clearances") or ())) for _, x in executed}
+        if len(executed) < 2 or len(shapes) > 1 or len(names) > 1:
+            return [self._score(p, e, x) for p, (e, x) in zip(planned, executed)]
+        Y = np.stack([e for e, _ in executed])
+        near = {n: np.stack([x["clearances"][n] for _, x in executed]) for n in names.pop()} or None
+        rho = self.task.robustness(Y, clearances=near)
+        rho_s = self.task.robustness(Y, smooth=True, clearances=near)
+        return [self._score(p, e, x, robustness=(float(r), float(r_s)))
+                for p, (e, x), r, r_s in zip(planned, executed, rho, rho_s)]
 
     def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any],
                robustness: tuple[float, float] | None = None) -> dict[str, Any]:

@@ -613,17 +613,6 @@ class UR5eDMPEnv(DMPEnvBase):
                                                          moving=np.isin(np.arange(m.ngeom), self._bottle_geoms[bottle]))
         return found
 
-    def _score_batch(self, planned: list[np.ndarray],
-                     executed: list[tuple[np.ndarray, dict[str, Any]]]) -> list[dict[str, Any]]:
-        if self.fidelity != "plan" or not executed:
-            return super()._score_batch(planned, executed)
-        # the plan's paths have one length and no clearances: the formula of all at once
-        # (the robustness is row by row, so each equals its episode's alone)
-        Y = np.stack([e for e, _ in executed])
-        rho, rho_s = self.task.robustness(Y), self.task.robustness(Y, smooth=True)
-        return [self._score(p, e, x, robustness=(float(r), float(r_s)))
-                for p, (e, x), r, r_s in zip(planned, executed, rho, rho_s)]
-
     def _score(self, planned: np.ndarray, executed: np.ndarray, extra: dict[str, Any],
                robustness: tuple[float, float] | None = None) -> dict[str, Any]:
         info = super()._score(planned, executed, extra, robustness)
