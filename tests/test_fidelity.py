@@ -368,3 +368,18 @@ def test_where_the_fidelities_disagree_the_restart_goes_on_in_the_next(tmp_path:
     again = training.train("ur5e-3d-column", **kwargs)
     assert np.array_equal(again.theta, result.theta) and again.restarts[0].updates == 2 * phases
     assert again.wall_time_s == result.wall_time_s
+
+
+@pytest.mark.parametrize("fidelity", ["plan", "kinematic", "physics"])
+def test_the_cli_trains_in_the_fidelity_asked_for(tmp_path: Path, fidelity: str) -> None:
+    import json
+
+    from pibb_tl.cli import main
+
+    out = tmp_path / "run"
+    main(["train", "ur5e-3d-column", "--fidelity", fidelity, "--restarts", "1", "--max-updates", "2", "--out",
+          str(out), "--quiet"])
+    result = json.loads((out / "result.json").read_text())
+    chosen = result["restarts"][result["best_restart"]]
+    assert result["settings"]["fidelity"] == fidelity and chosen["fidelity"]["training"] == fidelity
+    assert set(chosen["fidelity"]["first_result"]) == {fidelity, "physics"}
