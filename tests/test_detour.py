@@ -94,6 +94,35 @@ def test_the_extra_restarts_begin_round_the_obstacles_where_the_straight_starts_
     np.testing.assert_array_equal(again.theta, result.theta)
 
 
+def test_a_plan_through_points_passes_each_in_order_round_the_obstacles(maze):
+    """Via a point in the bay's top-left corner past W1 (on no shortest way): the plan visits it, then the goal."""
+    via = np.array([1.8, 1.8])
+    points = detour_path(maze, [via])
+    cell = max(maze.scales.feature / 2, 0.0)
+    near = np.flatnonzero(np.linalg.norm(points - via, axis=1) <= cell)
+    assert near.size  # it passes the point (to the grid's cell)
+    after = points[near[0]:]
+    assert np.all(after[:, 0] >= 1.4 - 1e-9)  # and does not go back past W1
+    for name in maze.obstacles:
+        assert maze.regions[name].signed_distance(points[1:-1]).min() >= maze.scales.feature
+    np.testing.assert_array_equal(points[-1], maze.goal)
+    # without points, the plan of before
+    np.testing.assert_array_equal(detour_path(maze, []), detour_path(maze))
+
+
+def test_a_maze_whose_key_is_behind_the_start_is_solved_through_its_door():
+    """heldout5's point-maze-key, seed 1: its first four restarts end squeezed round a wall's end where it meets
+    the hall's edge (a gap of width 0); the detour through the places a restart visited (K, then G) goes
+    through the door, the only way from K to G, and the extra restart from it satisfies the formula."""
+    from pathlib import Path
+
+    task = load_task(Path(__file__).resolve().parent.parent / "benchmarks" / "suite" / "heldout5" / "point-maze-key.toml")
+    result = train(task, seed=1, progress=False)
+    assert not any(s.satisfied for s in result.restarts[:4])
+    assert result.satisfied and result.best_restart >= 4
+    assert result.route[-3:] == ["K", "Door", "G"]
+
+
 def _with_basis(tmp_path, n: int):
     path = tmp_path / f"maze-{n}.toml"
     path.write_text(MAZE + f"\n[dmp]\nbasis = {n}\n")

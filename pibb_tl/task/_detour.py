@@ -14,9 +14,13 @@ task's obstacles instead: the shortest path on a grid of cells half the
 task's feature size ``r`` wide, through the cells at least ``r`` from every
 obstacle (signed distance, :mod:`pibb_tl.regions`), from the start to the
 goal (Dijkstra, ``scipy.sparse.csgraph``), walked at constant speed and
-fitted by the task's DMP (least squares, :meth:`pibb_tl.dmp.DMP.fit`). The
-formula's other parts (regions to visit, windows) are left to PI^BB, as from
-any start. ``pibb-tl explain`` uses the same plan to say when the DMP family
+fitted by the task's DMP (least squares, :meth:`pibb_tl.dmp.DMP.fit`). On
+the way it passes, in order, the centres of the regions the most robust
+failed restart entered (but a region holding the start): a restart that
+failed still found which places the formula sends the path to and in which
+order, and the plan finds the way between them (a key fetched behind the
+start, then a door: heldout5's ``point-maze-key``). The formula's other parts
+(windows, what must not be entered when) are left to PI^BB, as from any start. ``pibb-tl explain`` uses the same plan to say when the DMP family
 is the limit (:func:`pibb_tl.diagnosis.diagnose`: the fit misses the plan
 by more than ``r``).
 """
@@ -24,6 +28,7 @@ by more than ``r``).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -36,10 +41,11 @@ __all__ = ["MAX_CELLS", "detour_path", "detour_theta"]
 MAX_CELLS = 200_000
 
 
-def detour_theta(task: Task) -> np.ndarray | None:
+def detour_theta(task: Task, via: Sequence[np.ndarray] = ()) -> np.ndarray | None:
     """The DMP parameters of a path from start to goal round ``task``'s obstacles, or None.
 
     None where the task has no obstacles or the grid has no way through.
+    ``via``: points (m) the path passes in order on its way (:func:`detour_path`).
 
     Returns
     -------
@@ -47,12 +53,16 @@ def detour_theta(task: Task) -> np.ndarray | None:
         ``theta`` (``task.n_params``,) in the task's parameterization: the
         least-squares fit of :func:`detour_path` walked at constant speed.
     """
-    points = detour_path(task)
+    points = detour_path(task, via)
     return None if points is None else task.dmp.fit(_at_constant_speed(points, task.dmp.n_steps))
 
 
-def detour_path(task: Task) -> np.ndarray | None:
-    """The planned polyline (K, D) (m): the start, the centres of the grid cells passed, the goal; or None."""
+def detour_path(task: Task, via: Sequence[np.ndarray] = ()) -> np.ndarray | None:
+    """The planned polyline (K, D) (m): the start, the centres of the grid cells passed, the goal; or None.
+
+    With ``via`` (points, m), the shortest way from the start to the first,
+    from each to the next, and from the last to the goal, one after the other.
+    """
     obstacles = [task.regions[name] for name in task.obstacles]
     if not obstacles:
         return None
@@ -65,13 +75,16 @@ def detour_path(task: Task) -> np.ndarray | None:
     axes = [lo[d] + cell * np.arange(shape[d]) for d in range(len(lo))]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(lo))
     free = np.min([o.signed_distance(centres) for o in obstacles], axis=0) >= r
-    first, last = (int(np.ravel_multi_index(tuple(np.rint((p - lo) / cell).astype(int)), shape))
-                   for p in (start, goal))
-    free[[first, last]] = True
-    path = _shortest(free, shape, cell, first, last)
-    if path is None:
-        return None
-    return np.vstack([start, centres[path[1:-1]], goal])
+    stops = [start, *(np.clip(np.asarray(v, float), lo, hi) for v in via), goal]
+    cells = [int(np.ravel_multi_index(tuple(np.rint((p - lo) / cell).astype(int)), shape)) for p in stops]
+    free[cells] = True
+    passed: list[int] = []
+    for first, last in zip(cells, cells[1:]):
+        leg = _shortest(free, shape, cell, first, last)
+        if leg is None:
+            return None
+        passed += leg[1:] if passed else leg
+    return np.vstack([start, centres[passed[1:-1]], goal])
 
 
 def _shortest(free: np.ndarray, shape: tuple[int, ...], cell: float, first: int, last: int) -> list[int] | None:

@@ -204,7 +204,7 @@ def _run_restarts(
             continue  # a route as preferred (or more) is satisfied: this restart cannot change the route
         if k >= restarts and not detour:
             # nothing satisfied yet: the extra restarts begin round the obstacles (a demonstration stays the start)
-            detour.append(detour_theta(task) if task.init is None else None)
+            detour.append(detour_theta(task, _visited_by_best(task, summaries)) if task.init is None else None)
         try:
             summary = _run_restart(task, steered[b], settings, costs_of(b, steered[b]), judges, restart_seed, k,
                                    restarts if k < restarts else total, checkpoint_dir, progress, backend,
@@ -217,6 +217,21 @@ def _run_restarts(
         summary.preference = branches[b].preference
         summaries.append(summary)
     return summaries
+
+
+def _visited_by_best(task: Task, summaries: list[RestartSummary]) -> list[np.ndarray]:
+    """The centres of the regions the most robust restart so far entered, in order, but those holding the start.
+
+    The detour of the extra restarts passes them (:func:`pibb_tl.task.detour_theta`): a restart that
+    failed still found which places the formula sends the path to and in which order; the detour finds
+    the way between them round the obstacles.
+    """
+    if not summaries:
+        return []
+    best = max(summaries, key=lambda s: s.smooth_robustness)
+    start = np.asarray(task.start, float)[None]
+    return [np.asarray(task.regions[n].center, float) for n in regions_visited(task, best.trajectory)
+            if task.regions[n].signed_distance(start)[0] > 0.0]
 
 
 def resolve(task: Task | str, method: str = "reliable", **overrides: Any) -> tuple[Task, TrainSettings]:
