@@ -193,10 +193,12 @@ def main() -> None:
 def suite_ur5e_tasks(sets: list[str] | None = None) -> list[tuple[str, str]]:
     """``(path or built-in name, set)`` of every UR5e task of the suite's sets (``sets``: only those) and of the
     built-ins."""
+    import tomllib
+
     from pibb_tl.task import builtin_tasks
 
     found = [(str(f), f.parent.name) for f in sorted((ROOT / "benchmarks" / "suite").glob("*/*.toml"))
-             if 'robot = "ur5e"' in f.read_text() and (sets is None or f.parent.name in sets)]
+             if (sets is None or f.parent.name in sets) and tomllib.loads(f.read_text()).get("robot") == "ur5e"]
     return found + [(name, "built-in") for name in builtin_tasks() if name.startswith("ur5e")]
 
 
@@ -210,10 +212,12 @@ def bench_suite_ur5e(seeds: int, jobs: int, sets: list[str] | None = None) -> li
     work = [(t, s, f) for t, _ in tasks for s in range(seeds) for f in ("plan", "kinematic")]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         runs = list(pool.map(lambda w: _run(ROOT, w[0], w[1], 900, {"fidelity": w[2]}), work))
+    grouped: dict[tuple[str, str], list[dict]] = {}
+    for (task, _, fidelity), run in zip(work, runs):
+        grouped.setdefault((task, fidelity), []).append(run)
     rows = []
-    for i, (task, part) in enumerate(tasks):
-        mine = runs[i * 2 * seeds:(i + 1) * 2 * seeds]
-        by = {f: [r for r, (_, _, g) in zip(mine, work[i * 2 * seeds:]) if g == f] for f in ("plan", "kinematic")}
+    for task, part in tasks:
+        by = {f: grouped[task, f] for f in ("plan", "kinematic")}
 
         def sat(rs):
             ok = [r for r in rs if "error" not in r]

@@ -351,6 +351,10 @@ class UR5eDMPEnv(DMPEnvBase):
         return sched.points, sched, {grasp.GRIPPER_ACTUATOR: sched.gripper}
 
     def _execute(self, planned: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        if self.fidelity == "plan":  # no primitive, no frame: neither the schedule nor a renderer
+            achieved, info = self._planned([planned])[0]
+            self._trail = [info["ee_positions"]]
+            return achieved, info
         targets, sched, extra = self._schedule(planned)
         callback = None
         if self.render_mode == "rgb_array_list":
@@ -373,10 +377,6 @@ class UR5eDMPEnv(DMPEnvBase):
             def callback(t: int, data: mujoco.MjData) -> None:
                 viewer.play_step(t, dt)  # data is self.data, the viewer's, at step t
 
-        if self.fidelity == "plan":
-            achieved, info = self._planned([planned])[0]
-            self._trail = [info["ee_positions"]]
-            return achieved, info
         if self.fidelity == "kinematic":
             res, bottles = self._kinematic([targets], [sched])[0]
             if callback is not None:

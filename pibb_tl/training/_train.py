@@ -369,7 +369,6 @@ def _run_restart(
     phases = [_Phase(first, start, seed, "", settings.max_updates, label, settings.pibb, settings.converge_updates,
                      trained)]
     done: list = []
-    went_on: list[str] = []  # the fidelities the restart went on in
     while phases:
         phase = phases.pop(0)
         done.append(_run_phase(phase, task, settings, cost_fns[phase.fidelity], judges, index, restarts,
@@ -381,9 +380,9 @@ def _run_restart(
         if phase.fidelity in _GOES_ON and judged["satisfied"] and not _solved(final) and left > 0:
             # the fidelities disagree: the next one goes on from this result
             fidelity, suffix, offset = _GOES_ON[phase.fidelity]
-            went_on.append(fidelity)
             phases.append(_Phase(fidelity, np.asarray(theta), seed + offset, suffix, left, f" ({fidelity})",
                                  settings.pibb, settings.converge_updates, trained))
+    went_on = [f for f, *_ in done[1:]]  # the fidelities the restart went on in (before any tight smoothing)
     chosen = len(done) - 1
     if settings.tightening and tight_costs is not None and _solved(done[-1][3]):
         # in the cheapest fidelity that went as far as the physics' judgement of this result
